@@ -1,0 +1,5 @@
+import sys
+
+from amos.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""The bench: scenarios, runner, gait-diagram analysis, assertions, MCAP triage."""
