@@ -45,10 +45,11 @@ MOTOR_KINDS: tuple[str, ...] = tuple(_kind(n) for n in MOTOR_NAMES)
 # deg = scale * m + offset (reference table "command ↔ angle").
 _SCALE = {"TC front": 70.0, "TC middle": 60.0, "TC hind": 70.0, "CTr": 75.0, "FTi": 55.0, "BJ": 45.0}
 _OFFSET = {"TC front": 0.0, "TC middle": 0.0, "TC hind": 0.0, "CTr": 0.0, "FTi": -75.0, "BJ": 0.0}
-#: Simulator joint limits in degrees, (low, high).
+#: Simulator joint limits in degrees, (low, high). FTi uses the sign of
+#: deg = 55·m − 75 (the reference's 20°..130° flexion, negated).
 _LIMITS = {
     "TC front": (-70.0, 70.0), "TC middle": (-60.0, 60.0), "TC hind": (-70.0, 70.0),
-    "CTr": (-75.0, 75.0), "FTi": (20.0, 130.0), "BJ": (-45.0, 45.0),
+    "CTr": (-75.0, 75.0), "FTi": (-130.0, -20.0), "BJ": (-45.0, 45.0),
 }
 
 SCALE_DEG = np.array([_SCALE[k] for k in MOTOR_KINDS])
