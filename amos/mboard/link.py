@@ -1,0 +1,236 @@
+"""The serial link to an MBoard: a thin loop around the codec over pyserial.
+
+Opens whatever the user names — ``/dev/ttyUSB0``, a pty path, or a pyserial
+URL (``loop://``, ``socket://host:port``) — at 57600 8N1. Not thread-safe: one
+control loop owns a link.
+
+Reading a reply: empty the input (stale bytes are dropped and counted), send
+the request, feed what arrives to a ReplyDecoder until it yields a reply. If
+the sync byte was wrong the decoder realigns on the bytes that keep coming; if
+the line goes quiet for ``timeout`` after a bad or truncated reply, or replies
+keep arriving misaligned for ``timeout``, the request is repeated, at most
+``max_rerequests`` times. Silence after a request raises LinkTimeout at once;
+a vanished port (EOF, EIO from a closed pty peer, unplugged adapter) raises
+LinkClosed.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import TracebackType
+
+import numpy as np
+import serial
+
+from amos.mboard.codec import SENSOR_REQUEST, encode_motors
+from amos.mboard.errors import LinkClosed, LinkSyncError, LinkTimeout, PortOpenError
+from amos.mboard.sensors import SensorReading
+from amos.mboard.stream import ReplyDecoder
+
+log = logging.getLogger(__name__)
+
+#: The board's line settings (reference §3).
+BAUDRATE = 57600
+
+
+@dataclass(frozen=True, slots=True)
+class LinkCounters:
+    """What the link has done since it was opened.
+
+    frames_sent: motor frames written; requests: sensor requests written
+    (re-requests included); replies: valid replies returned; resyncs: requests
+    whose reply had a wrong sync byte or was cut short; timeouts: requests or
+    writes that got no answer in time; bytes_dropped: stale or stray bytes
+    thrown away.
+    """
+
+    frames_sent: int = 0
+    requests: int = 0
+    replies: int = 0
+    resyncs: int = 0
+    timeouts: int = 0
+    bytes_dropped: int = 0
+
+
+class MBoardLink:
+    """One open serial connection to an MBoard (or anything that speaks like one).
+
+    port: device path, pty path, or pyserial URL. timeout: seconds to wait for
+    a reply (and for a write to complete). max_rerequests: extra requests after
+    a reply with a wrong sync byte. on_bytes(direction, data) is called with
+    "tx" / "rx" and every chunk written or read, stale bytes included.
+    write_pause_s: sleep before and after each motor write (the original driver
+    slept 10 ms; 0 here because the runtime paces the loop).
+    """
+
+    def __init__(
+        self,
+        port: str,
+        timeout: float = 0.2,
+        max_rerequests: int = 3,
+        on_bytes: Callable[[str, bytes], None] | None = None,
+        write_pause_s: float = 0.0,
+    ) -> None:
+        if not timeout > 0:
+            raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
+        if max_rerequests < 0:
+            raise ValueError(f"max_rerequests must be ≥ 0, got {max_rerequests}")
+        if write_pause_s < 0:
+            raise ValueError(f"write_pause_s must be ≥ 0, got {write_pause_s}")
+        self.port = port
+        self._timeout = timeout
+        self._max_rerequests = max_rerequests
+        self._on_bytes = on_bytes
+        self._write_pause_s = write_pause_s
+        self._decoder = ReplyDecoder()
+        self._frames_sent = self._requests = self._replies = 0
+        self._resyncs = self._timeouts = self._discarded = 0
+        try:
+            self._serial = serial.serial_for_url(
+                port,
+                baudrate=BAUDRATE,
+                bytesize=serial.EIGHTBITS,
+                parity=serial.PARITY_NONE,
+                stopbits=serial.STOPBITS_ONE,
+                timeout=timeout,
+                write_timeout=timeout,
+                exclusive=True,
+            )
+        except (serial.SerialException, ValueError, OSError) as exc:
+            raise PortOpenError(f"cannot open MBoard port {port!r}: {exc}") from exc
+        self._closed = False
+        log.info("opened MBoard link on %s at %d 8N1", port, BAUDRATE)
+
+    # -- public API ---------------------------------------------------------
+
+    @property
+    def counters(self) -> LinkCounters:
+        return LinkCounters(
+            frames_sent=self._frames_sent,
+            requests=self._requests,
+            replies=self._replies,
+            resyncs=self._resyncs,
+            timeouts=self._timeouts,
+            bytes_dropped=self._discarded + self._decoder.counters.bytes_dropped,
+        )
+
+    def write_motors(self, commands: np.ndarray) -> None:
+        """Send one motor frame for 19 commands (motor order, float64 (19,))."""
+        frame = encode_motors(commands)
+        if self._write_pause_s:
+            time.sleep(self._write_pause_s)
+        self._write(frame)
+        self._frames_sent += 1
+        if self._write_pause_s:
+            time.sleep(self._write_pause_s)
+
+    def read_sensors(self) -> SensorReading:
+        """Request and return one sensor reply, re-requesting on a wrong sync byte."""
+        for _ in range(self._max_rerequests + 1):
+            self._discard_input()
+            self._decoder.reset()
+            self._write(SENSOR_REQUEST)
+            self._requests += 1
+            reading = self._await_reply()
+            if reading is not None:
+                self._replies += 1
+                return reading
+            self._resyncs += 1
+            log.warning("bad or truncated reply on %s, re-requesting", self.port)
+        raise LinkSyncError(
+            f"no reply with a valid sync byte from {self.port} after "
+            f"{self._max_rerequests + 1} requests: check the baud rate (57600) and wiring"
+        )
+
+    def exchange(self, commands: np.ndarray) -> SensorReading:
+        """One control step: write the motor frame, then read the sensors."""
+        self.write_motors(commands)
+        return self.read_sensors()
+
+    def close(self) -> None:
+        """Close the port; later calls raise LinkClosed. Safe to call twice."""
+        if not self._closed:
+            self._closed = True
+            self._serial.close()
+
+    def __enter__(self) -> MBoardLink:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- internals ----------------------------------------------------------
+
+    def _await_reply(self) -> SensorReading | None:
+        """The reply to the request just sent; None if it was bad or cut short."""
+        deadline = time.monotonic() + self._timeout
+        resyncs_before = self._decoder.counters.resyncs
+        received = 0
+        while True:
+            needed = self._decoder.bytes_needed
+            data = self._read(needed)
+            received += len(data)
+            readings = self._decoder.feed(data)
+            if readings:
+                if len(readings) > 1 or self._decoder.counters.resyncs > resyncs_before:
+                    self._resyncs += 1
+                return readings[-1]
+            if len(data) < needed:  # the line was quiet for `timeout`
+                if received == 0:
+                    self._timeouts += 1
+                    raise LinkTimeout(
+                        f"no reply from the board on {self.port} within {self._timeout} s: "
+                        "is it powered and connected?"
+                    )
+                return None
+            if time.monotonic() > deadline:
+                return None
+
+    def _discard_input(self) -> None:
+        pending = self._in_waiting()
+        if pending:
+            self._discarded += len(self._read(pending))
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise LinkClosed(f"MBoard link on {self.port} is closed")
+
+    def _in_waiting(self) -> int:
+        self._check_open()
+        try:
+            return int(self._serial.in_waiting)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkClosed(f"MBoard port {self.port} went away: {exc}") from exc
+
+    def _read(self, n: int) -> bytes:
+        self._check_open()
+        try:
+            data = self._serial.read(n)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkClosed(f"MBoard port {self.port} went away while reading: {exc}") from exc
+        if data and self._on_bytes is not None:
+            self._on_bytes("rx", data)
+        return data
+
+    def _write(self, data: bytes) -> None:
+        self._check_open()
+        try:
+            self._serial.write(data)
+        except serial.SerialTimeoutException as exc:
+            self._timeouts += 1
+            raise LinkTimeout(
+                f"write to {self.port} did not complete within {self._timeout} s: "
+                "is the other end reading?"
+            ) from exc
+        except (serial.SerialException, OSError) as exc:
+            raise LinkClosed(f"MBoard port {self.port} went away while writing: {exc}") from exc
+        if self._on_bytes is not None:
+            self._on_bytes("tx", data)
