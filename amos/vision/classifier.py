@@ -1,0 +1,309 @@
+"""The terrain classifier: features → visual words → kernel SVM, one scikit-learn estimator.
+
+:class:`TerrainClassifier` is an estimator (hyperparameters in ``__init__``,
+learned state in ``pipeline_``/``classes_``) whose X is a list of frames
+(arrays in any layout, or image paths), so ``cross_val_score`` and
+``GridSearchCV`` work on it; :func:`build_pipeline` gives the bare
+:class:`sklearn.pipeline.Pipeline` for searches over step parameters.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.pipeline import FeatureUnion, Pipeline
+
+from amos.vision.encoding import BagOfWords
+from amos.vision.errors import ModelFormatError, VisionError
+from amos.vision.features import HueHistogram, SiftFeatures, SurfFeatures
+from amos.vision.groups import UNKNOWN, terrain_group
+from amos.vision.images import as_uint8, is_blank
+from amos.vision.modelfile import read_model, write_model
+from amos.vision.svm import KERNELS, KernelSvm
+
+#: Feature sets: local descriptors (bag of words), the hue baseline, or both concatenated.
+FEATURES = ("sift", "surf", "hue", "sift+hue", "surf+hue")
+
+#: The paper's configuration (Zenker et al. 2013): SIFT keypoints on the whole frame,
+#: k-means words, L1 histograms, RBF SVM. Kept for comparison beside the defaults.
+PAPER_CONFIG = {"features": "sift", "kernel": "rbf", "max_side": None, "root_sift": False, "power": 1.0}
+
+
+@dataclass(frozen=True)
+class Classification:
+    """One frame's answer. ``confidence`` is the probability of ``terrain`` (0 when unknown)."""
+
+    terrain: str
+    group: str
+    confidence: float
+    latency_ms: float
+    probabilities: dict[str, float] = field(default_factory=dict)
+
+
+def build_pipeline(
+    features: str = "sift",
+    vocabulary_size: int = 200,
+    kernel: str = "chi2",
+    C: float = 10.0,
+    gamma: float | None = None,
+    max_side: int | None = 320,
+    max_keypoints: int | None = None,
+    contrast_threshold: float = 0.04,
+    root_sift: bool = False,
+    hessian_threshold: float = 100.0,
+    power: float = 1.0,
+    hue_bins: int = 32,
+    colour_weight: float = 1.0,
+    cv_threads: int = 1,
+    seed: int = 0,
+) -> Pipeline:
+    """The unfitted pipeline for one configuration (see :class:`TerrainClassifier`)."""
+    if features not in FEATURES:
+        raise VisionError(f"unknown features {features!r}; use one of {', '.join(FEATURES)}")
+    if kernel not in KERNELS:
+        raise VisionError(f"unknown kernel {kernel!r}; use one of {', '.join(KERNELS)}")
+    if int(vocabulary_size) < 2:
+        raise VisionError(f"vocabulary_size must be at least 2, got {vocabulary_size}")
+    local_name, _, colour = features.partition("+")
+    hue = HueHistogram(bins=hue_bins, cv_threads=cv_threads)
+    svm = ("svm", KernelSvm(kernel=kernel, C=C, gamma=gamma, seed=seed))
+    if local_name == "hue":
+        return Pipeline([("features", hue), svm])
+    if local_name == "sift":
+        local = SiftFeatures(max_side, max_keypoints, contrast_threshold, root_sift, cv_threads)
+    else:
+        local = SurfFeatures(max_side, max_keypoints, hessian_threshold, cv_threads=cv_threads)
+    words = BagOfWords(vocabulary_size=vocabulary_size, power=power, seed=seed)
+    if not colour:
+        return Pipeline([("features", local), ("encode", words), svm])
+    texture = Pipeline([("features", local), ("encode", words)])
+    union = FeatureUnion([("texture", texture), ("colour", hue)], transformer_weights={"texture": 1.0, "colour": colour_weight})
+    return Pipeline([("features", union), svm])
+
+
+def _set_progress(pipeline: Pipeline, on: bool) -> None:
+    pipeline.set_params(**{k: on for k in pipeline.get_params() if k.endswith("progress")})
+
+
+def _encoder(pipeline: Pipeline) -> BagOfWords | None:
+    for key, value in pipeline.get_params().items():
+        if isinstance(value, BagOfWords):
+            return value
+    return None
+
+
+class TerrainClassifier(ClassifierMixin, BaseEstimator):
+    """Frames → terrain class, with a probability per class.
+
+    Parameters (all those of :func:`build_pipeline`):
+    features: "sift", "surf", "hue" or "<local>+hue"; vocabulary_size: words;
+    kernel: "chi2" or "rbf"; C, gamma (None: 1 / mean training distance);
+    max_side: frames are shrunk so the longer side is at most this (None: never);
+    max_keypoints: strongest kept (None: all); contrast_threshold: SIFT
+    detector; root_sift: RootSIFT descriptors; hessian_threshold: SURF;
+    power: histogram power normalisation; hue_bins, colour_weight: colour part;
+    cv_threads: OpenCV threads while extracting; seed: k-means and folds.
+
+    Learned: ``pipeline_``, ``classes_`` (str (k,)), ``training_`` (dict: how
+    and on which files it was trained; empty when fitted directly).
+
+    ``classify`` changes no state, so a worker thread may call it while others
+    read the model; OpenCV releases the GIL while it extracts features.
+    """
+
+    def __init__(
+        self,
+        features: str = "sift",
+        vocabulary_size: int = 200,
+        kernel: str = "chi2",
+        C: float = 10.0,
+        gamma: float | None = None,
+        max_side: int | None = 320,
+        max_keypoints: int | None = None,
+        contrast_threshold: float = 0.04,
+        root_sift: bool = False,
+        hessian_threshold: float = 100.0,
+        power: float = 1.0,
+        hue_bins: int = 32,
+        colour_weight: float = 1.0,
+        cv_threads: int = 1,
+        seed: int = 0,
+    ):
+        self.features = features
+        self.vocabulary_size = vocabulary_size
+        self.kernel = kernel
+        self.C = C
+        self.gamma = gamma
+        self.max_side = max_side
+        self.max_keypoints = max_keypoints
+        self.contrast_threshold = contrast_threshold
+        self.root_sift = root_sift
+        self.hessian_threshold = hessian_threshold
+        self.power = power
+        self.hue_bins = hue_bins
+        self.colour_weight = colour_weight
+        self.cv_threads = cv_threads
+        self.seed = seed
+
+    # -- scikit-learn -------------------------------------------------------------------
+
+    def fit(self, images, labels, progress: bool = False):
+        """Learn vocabulary and SVM from a list of frames (or paths) and their class names."""
+        labels = np.asarray(labels, dtype=str)
+        if len(images) != len(labels):
+            raise VisionError(f"{len(images)} images but {len(labels)} labels")
+        pipeline = build_pipeline(**self.get_params())
+        _set_progress(pipeline, progress)
+        pipeline.fit(list(images), labels)
+        _set_progress(pipeline, False)
+        self.pipeline_ = pipeline
+        self.classes_ = pipeline[-1].classes_
+        self.training_ = {}
+        return self
+
+    def predict_proba(self, images, progress: bool = False) -> np.ndarray:
+        """float64 (n, k) probabilities; a frame with no evidence gets 1/k everywhere."""
+        rows = self._encode(list(images), progress)
+        proba = np.full((len(rows), len(self.classes_)), 1.0 / len(self.classes_))
+        evidence = rows.any(axis=1)
+        if evidence.any():
+            proba[evidence] = self.pipeline_[-1].predict_proba(rows[evidence])
+        return proba
+
+    def predict(self, images, progress: bool = False) -> np.ndarray:
+        """str (n,) class per frame; ``"unknown"`` for a frame with no evidence."""
+        rows = self._encode(list(images), progress)
+        out = np.full(len(rows), UNKNOWN, dtype=object)
+        evidence = rows.any(axis=1)
+        if evidence.any():
+            out[evidence] = self.pipeline_[-1].predict(rows[evidence])
+        return out.astype(str)
+
+    def _encode(self, images: list, progress: bool) -> np.ndarray:
+        """Feature rows float64 (n, d); all-zero for blank frames and frames without keypoints."""
+        if not images:
+            return np.zeros((0, self.pipeline_[-1].support_vectors_.shape[1]))
+        frames = [as_uint8(im) if isinstance(im, np.ndarray) else im for im in images]
+        pipeline = self.pipeline_
+        if progress:  # a private copy: classify() may run on the shared one meanwhile
+            pipeline = copy.deepcopy(pipeline)
+            _set_progress(pipeline, True)
+        rows = np.array(pipeline[:-1].transform(frames), dtype=np.float64)
+        for i, frame in enumerate(frames):
+            if isinstance(frame, np.ndarray) and is_blank(frame):
+                rows[i] = 0.0
+        return rows
+
+    # -- the robot's eye ----------------------------------------------------------------
+
+    def classify(self, frame: np.ndarray) -> Classification:
+        """Classify one camera frame (grey, BGR or BGRA, any size); never raises on a blank frame."""
+        start = time.perf_counter()
+        row = self._encode([as_uint8(frame)], progress=False)
+        if row.any():
+            proba = self.pipeline_[-1].predict_proba(row)[0]
+            best = int(np.argmax(proba))
+            terrain, confidence = str(self.classes_[best]), float(proba[best])
+        else:
+            proba = np.full(len(self.classes_), 1.0 / len(self.classes_))
+            terrain, confidence = UNKNOWN, 0.0
+        probabilities = {str(c): float(p) for c, p in zip(self.classes_, proba)}
+        latency = (time.perf_counter() - start) * 1000.0
+        return Classification(terrain, terrain_group(terrain), confidence, latency, probabilities)
+
+    # -- files --------------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> None:
+        """Write the model as arrays + JSON (no pickle); see :mod:`amos.vision.modelfile`."""
+        svm: KernelSvm = self.pipeline_[-1]
+        arrays = {
+            "support_vectors": svm.support_vectors_,
+            "n_support": svm.n_support_,
+            "dual_coef": svm.dual_coef_,
+            "intercept": svm.intercept_,
+            "prob_a": svm.prob_a_,
+            "prob_b": svm.prob_b_,
+        }
+        encoder = _encoder(self.pipeline_)
+        if encoder is not None:
+            arrays["vocabulary"] = encoder.vocabulary_
+        classes = [str(c) for c in self.classes_]
+        meta = {
+            "params": self.get_params(),
+            "classes": classes,
+            "terrain_groups": {c: terrain_group(c) for c in classes},
+            "gamma": svm.gamma_,
+            "training": self.training_,
+        }
+        write_model(path, meta, arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> TerrainClassifier:
+        """Read a model written by :meth:`save`; ModelFormatError when the file is not sound."""
+        meta, arrays = read_model(path)
+        try:
+            model = cls(**meta["params"])
+            pipeline = build_pipeline(**model.get_params())
+            classes = np.asarray(meta["classes"], dtype=str)
+            svm: KernelSvm = pipeline[-1]
+            svm.classes_ = classes
+            svm.gamma_ = float(meta["gamma"])
+            svm.support_vectors_ = arrays["support_vectors"].astype(np.float64)
+            svm.n_support_ = arrays["n_support"].astype(np.int64)
+            svm.dual_coef_ = arrays["dual_coef"].astype(np.float64)
+            svm.intercept_ = arrays["intercept"].astype(np.float64)
+            svm.prob_a_ = arrays["prob_a"].astype(np.float64)
+            svm.prob_b_ = arrays["prob_b"].astype(np.float64)
+            encoder = _encoder(pipeline)
+            if encoder is not None:
+                encoder.vocabulary_ = arrays["vocabulary"].astype(np.float32)
+            training = dict(meta.get("training") or {})
+        except (KeyError, TypeError, ValueError, VisionError) as exc:
+            raise ModelFormatError(f"{path} is not a usable amos vision model: {exc}") from exc
+        _check_shapes(path, svm, encoder, model)
+        model.pipeline_ = pipeline
+        model.classes_ = classes
+        model.training_ = training
+        return model
+
+
+def _check_shapes(path, svm: KernelSvm, encoder: BagOfWords | None, model: TerrainClassifier) -> None:
+    k = len(svm.classes_)
+    n_sv, dim = svm.support_vectors_.shape if svm.support_vectors_.ndim == 2 else (-1, -1)
+    pairs = k * (k - 1) // 2
+    problems = []
+    if k < 2 or len(set(svm.classes_)) != k:
+        problems.append("fewer than two distinct classes")
+    if svm.n_support_.shape != (k,) or svm.n_support_.sum() != n_sv or (svm.n_support_ < 0).any():
+        problems.append("support vector counts do not add up")
+    if svm.dual_coef_.shape != (k - 1, n_sv):
+        problems.append("dual coefficients have the wrong shape")
+    for name in ("intercept_", "prob_a_", "prob_b_"):
+        if getattr(svm, name).shape != (pairs,):
+            problems.append(f"{name.rstrip('_')} has the wrong shape")
+    if not all(np.isfinite(getattr(svm, n)).all() for n in ("support_vectors_", "dual_coef_", "intercept_", "prob_a_", "prob_b_")):
+        problems.append("non-finite SVM values")
+    if not (np.isfinite(svm.gamma_) and svm.gamma_ > 0):
+        problems.append("gamma is not positive")
+    if encoder is not None:
+        vocab = encoder.vocabulary_
+        words = model.vocabulary_size
+        expected_dim = words + (model.hue_bins + 1 if "+" in model.features else 0)
+        if vocab.ndim != 2 or vocab.shape[0] != words or not np.isfinite(vocab).all():
+            problems.append("vocabulary does not match vocabulary_size")
+        if dim != expected_dim:
+            problems.append("support vectors do not match the vocabulary")
+    elif dim != model.hue_bins + 1:
+        problems.append("support vectors do not match the hue bins")
+    if problems:
+        raise ModelFormatError(f"{path} is not a usable amos vision model: {'; '.join(problems)}")
+
+
+def load_model(path: str | Path) -> TerrainClassifier:
+    """Read a saved :class:`TerrainClassifier`."""
+    return TerrainClassifier.load(path)

@@ -1,0 +1,132 @@
+"""Local features and the colour baseline, as scikit-learn transformers over lists of frames.
+
+``transform(X)`` takes a list of frames (arrays in any layout
+:func:`amos.vision.images.as_uint8` accepts, or image paths) and returns one
+float32 (N_i, D) descriptor array per frame (N_i may be 0); the colour
+baseline returns a float64 (n_frames, bins + 1) matrix instead.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from sklearn.base import BaseEstimator, TransformerMixin
+from tqdm.auto import tqdm
+
+from amos.vision.errors import VisionError
+from amos.vision.images import load_frame, shrink, to_gray
+
+
+class _Extractor(TransformerMixin, BaseEstimator):
+    """Stateless: ``fit`` learns nothing; subclasses define ``extract(frame)``."""
+
+    def fit(self, X, y=None):
+        return self
+
+    def transform(self, X) -> list[np.ndarray]:
+        cv2.setNumThreads(self.cv_threads)
+        items = tqdm(X, desc=f"{type(self).__name__} features", unit="img", disable=not self.progress, leave=False)
+        return [self.extract(load_frame(item)) for item in items]
+
+
+class SiftFeatures(_Extractor):
+    """OpenCV SIFT descriptors, float32 (N, 128); RootSIFT (L1, sqrt) when ``root``.
+
+    Frames are shrunk so the longer side is at most ``max_side``;
+    ``max_keypoints`` keeps the strongest (None: all).
+    """
+
+    def __init__(
+        self,
+        max_side: int | None = 320,
+        max_keypoints: int | None = None,
+        contrast_threshold: float = 0.04,
+        root: bool = False,
+        cv_threads: int = 1,
+        progress: bool = False,
+    ):
+        self.max_side = max_side
+        self.max_keypoints = max_keypoints
+        self.contrast_threshold = contrast_threshold
+        self.root = root
+        self.cv_threads = cv_threads
+        self.progress = progress
+
+    def extract(self, frame: np.ndarray) -> np.ndarray:
+        sift = cv2.SIFT_create(nfeatures=self.max_keypoints or 0, contrastThreshold=self.contrast_threshold)
+        _, desc = sift.detectAndCompute(to_gray(shrink(frame, self.max_side)), None)
+        if desc is None:
+            return np.zeros((0, 128), np.float32)
+        desc = desc.astype(np.float32, copy=False)
+        if self.max_keypoints and len(desc) > self.max_keypoints:
+            desc = desc[: self.max_keypoints]
+        if self.root:
+            desc = np.sqrt(desc / np.maximum(desc.sum(axis=1, keepdims=True), 1e-12))
+        return desc
+
+
+class SurfFeatures(_Extractor):
+    """SURF descriptors (amos.vision.surf), float32 (N, 64)."""
+
+    def __init__(
+        self,
+        max_side: int | None = 320,
+        max_keypoints: int | None = None,
+        hessian_threshold: float = 100.0,
+        upright: bool = False,
+        cv_threads: int = 1,
+        progress: bool = False,
+    ):
+        self.max_side = max_side
+        self.max_keypoints = max_keypoints
+        self.hessian_threshold = hessian_threshold
+        self.upright = upright
+        self.cv_threads = cv_threads
+        self.progress = progress
+
+    def extract(self, frame: np.ndarray) -> np.ndarray:
+        try:
+            from amos.vision.surf import Surf
+        except ImportError as exc:
+            raise VisionError(f"SURF features are not available: {exc}") from exc
+        surf = Surf(hessian_threshold=self.hessian_threshold, upright=self.upright, max_keypoints=self.max_keypoints)
+        _, desc = surf.detect_and_compute(to_gray(shrink(frame, self.max_side)))
+        return np.asarray(desc, np.float32).reshape(-1, 64)
+
+
+class HueHistogram(_Extractor):
+    """The paper's colour baseline: an L1-normalised hue histogram, float64 (n, bins + 1).
+
+    Pixels with saturation or value below ``min_saturation`` count in a last
+    "achromatic" bin, since their hue is noise. Grey frames have only that bin.
+    """
+
+    def __init__(
+        self,
+        bins: int = 32,
+        min_saturation: int = 25,
+        max_side: int | None = 160,
+        cv_threads: int = 1,
+        progress: bool = False,
+    ):
+        self.bins = bins
+        self.min_saturation = min_saturation
+        self.max_side = max_side
+        self.cv_threads = cv_threads
+        self.progress = progress
+
+    def extract(self, frame: np.ndarray) -> np.ndarray:
+        frame = shrink(frame, self.max_side)
+        if frame.ndim == 2:
+            hist = np.zeros(self.bins + 1)
+            hist[-1] = 1.0
+            return hist
+        hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
+        chromatic = (hsv[:, :, 1] >= self.min_saturation) & (hsv[:, :, 2] >= self.min_saturation)
+        hues = hsv[:, :, 0][chromatic].astype(np.int64) * self.bins // 180
+        hist = np.bincount(hues, minlength=self.bins).astype(np.float64)
+        hist = np.append(hist, float(chromatic.size - chromatic.sum()))
+        return hist / hist.sum()
+
+    def transform(self, X) -> np.ndarray:
+        return np.vstack(super().transform(X)) if len(X) else np.zeros((0, self.bins + 1))

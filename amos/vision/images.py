@@ -1,0 +1,78 @@
+"""Camera frames in any layout → the grey or BGR uint8 arrays the features need."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from amos.vision.errors import VisionError
+
+#: A frame whose grey standard deviation is below this carries no texture.
+BLANK_STD = 2.0
+
+
+def as_uint8(image: np.ndarray) -> np.ndarray:
+    """Validate a frame and return it as uint8, shape (H, W) or (H, W, 3) BGR.
+
+    Accepts grey (H, W) or (H, W, 1), BGR (H, W, 3) and BGRA (H, W, 4) in
+    uint8, uint16 (scaled by 1/257) or float (0..1).
+    """
+    if not isinstance(image, np.ndarray):
+        raise VisionError(f"a frame must be a numpy array, got {type(image).__name__}")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (3, 4)):
+        raise VisionError(f"a frame must be (H, W), (H, W, 3) or (H, W, 4), got {image.shape}")
+    if image.shape[0] < 8 or image.shape[1] < 8:
+        raise VisionError(f"a frame must be at least 8x8 pixels, got {image.shape[1]}x{image.shape[0]}")
+    if image.dtype == np.uint16:
+        image = (image // 257).astype(np.uint8)
+    elif image.dtype.kind == "f":
+        if not np.isfinite(image).all():
+            raise VisionError("a float frame contains NaN or infinity")
+        image = np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    elif image.dtype != np.uint8:
+        raise VisionError(f"a frame must be uint8, uint16 or float, got {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 4:
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+    return np.ascontiguousarray(image)
+
+
+def shrink(image: np.ndarray, max_side: int | None) -> np.ndarray:
+    """Downscale (area filter) so the longer side is at most ``max_side``; never upscale."""
+    if max_side is None:
+        return image
+    height, width = image.shape[:2]
+    scale = max_side / max(height, width)
+    if scale >= 1.0:
+        return image
+    size = (max(1, round(width * scale)), max(1, round(height * scale)))
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """uint8 (H, W) grey of a validated frame."""
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+
+
+def is_blank(image: np.ndarray) -> bool:
+    """True for a frame with no texture at all (lens cap, uniform colour)."""
+    return float(to_gray(as_uint8(image)).std()) < BLANK_STD
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """Read an image file as BGR uint8 (H, W, 3); VisionError when it cannot be decoded."""
+    data = np.fromfile(str(path), dtype=np.uint8) if Path(path).is_file() else None
+    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data is not None and data.size else None
+    if image is None:
+        raise VisionError(f"cannot read image {path}: missing, empty or not an image")
+    return image
+
+
+def load_frame(item: np.ndarray | str | Path) -> np.ndarray:
+    """An element of a pipeline's X (an array, or a path read on demand) as a frame."""
+    if isinstance(item, (str, Path)):
+        return read_image(item)
+    return as_uint8(item)

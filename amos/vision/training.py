@@ -1,0 +1,148 @@
+"""Train and evaluate on labelled image folders; the building blocks of experiments."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from amos.vision.classifier import TerrainClassifier
+from amos.vision.data import ImageFolder, block_split, load_image_folder
+from amos.vision.errors import VisionError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Accuracy on labelled frames. ``confusion[i][j]``: true ``classes[i]`` predicted ``classes[j]``
+    (frames answered "unknown" count as wrong and appear in no column)."""
+
+    accuracy: float
+    n: int
+    per_class: dict[str, dict[str, float]]
+    confusion: list[list[int]]
+    classes: list[str]
+
+    def to_dict(self) -> dict:
+        return {
+            "accuracy": self.accuracy,
+            "n": self.n,
+            "per_class": self.per_class,
+            "confusion": self.confusion,
+            "classes": self.classes,
+        }
+
+
+def score(classes: list[str], truth, predicted) -> Evaluation:
+    """Accuracy, per-class recall/precision and the confusion matrix of predictions."""
+    truth = np.asarray(truth, dtype=str)
+    predicted = np.asarray(predicted, dtype=str)
+    classes = [str(c) for c in classes]
+    index = {c: i for i, c in enumerate(classes)}
+    confusion = np.zeros((len(classes), len(classes)), dtype=int)
+    for t, p in zip(truth, predicted):
+        if t in index and p in index:
+            confusion[index[t], index[p]] += 1
+    per_class = {}
+    for c, i in index.items():
+        n_true = int(np.sum(truth == c))
+        n_pred = int(np.sum(predicted == c))
+        per_class[c] = {
+            "n": n_true,
+            "recall": float(confusion[i, i] / n_true) if n_true else 0.0,
+            "precision": float(confusion[i, i] / n_pred) if n_pred else 0.0,
+        }
+    n = len(truth)
+    accuracy = float(np.mean(truth == predicted)) if n else 0.0
+    return Evaluation(accuracy, n, per_class, confusion.tolist(), classes)
+
+
+def evaluate(classifier: TerrainClassifier, images, labels, progress: bool = False) -> Evaluation:
+    """Score ``classifier`` on frames (arrays or paths) with known class names."""
+    return score(list(classifier.classes_), labels, classifier.predict(list(images), progress=progress))
+
+
+def run_config(params: dict, train_images, train_labels, test_images, test_labels, progress: bool = False) -> Evaluation:
+    """Fit ``TerrainClassifier(**params)`` on one list of frames, score it on another."""
+    model = TerrainClassifier(**params).fit(list(train_images), list(train_labels), progress=progress)
+    return evaluate(model, test_images, test_labels, progress=progress)
+
+
+@dataclass(frozen=True)
+class TrainingReport:
+    """What :func:`train_classifier` did; ``test`` is the held-out block's score (None if no test block)."""
+
+    n_train: int
+    n_test: int
+    skipped: int
+    seconds: float
+    test: Evaluation | None
+
+    def to_dict(self) -> dict:
+        return {
+            "n_train": self.n_train,
+            "n_test": self.n_test,
+            "skipped": self.skipped,
+            "seconds": self.seconds,
+            "test": None if self.test is None else self.test.to_dict(),
+        }
+
+
+def train_classifier(
+    data_dir: str | Path,
+    features: str = "sift",
+    train_per_class: int | None = None,
+    seed: int = 0,
+    n_blocks: int = 5,
+    test_blocks: int = 1,
+    gap: int = 5,
+    evaluate_test: bool = True,
+    progress: bool = False,
+    **params,
+) -> tuple[TerrainClassifier, TrainingReport]:
+    """Train on ``data_dir/<class>/<image>`` less a held-out block per class (see :func:`block_split`).
+
+    The model records the split (parameters and held-out file names), so
+    :func:`evaluate_folder` later scores the same held-out block. ``params``
+    go to :class:`TerrainClassifier`.
+    """
+    start = time.perf_counter()
+    folder = load_image_folder(data_dir)
+    split = block_split(folder.labels, n_blocks, test_blocks, train_per_class, gap, seed)
+    model = TerrainClassifier(features=features, seed=seed, **params)
+    model.fit([folder.paths[i] for i in split.train], [folder.labels[i] for i in split.train], progress=progress)
+    model.training_ = {
+        "data_dir": str(Path(data_dir).resolve()),
+        "split": {"n_blocks": n_blocks, "test_blocks": test_blocks, "train_per_class": train_per_class, "gap": gap, "seed": seed},
+        "n_train": int(len(split.train)),
+        "test_files": [folder.relative(i) for i in split.test],
+    }
+    test = None
+    if evaluate_test and len(split.test):
+        test = evaluate(model, [folder.paths[i] for i in split.test], [folder.labels[i] for i in split.test], progress)
+    seconds = time.perf_counter() - start
+    return model, TrainingReport(len(split.train), len(split.test), folder.skipped, seconds, test)
+
+
+def held_out(model: TerrainClassifier, folder: ImageFolder) -> list[int]:
+    """Indices of ``folder`` the model recorded as held out; all indices when it recorded none
+    or none of its held-out files are in this folder."""
+    recorded = set(model.training_.get("test_files") or ())
+    chosen = [i for i in range(len(folder.paths)) if folder.relative(i) in recorded]
+    return chosen or list(range(len(folder.paths)))
+
+
+def evaluate_folder(model: TerrainClassifier, data_dir: str | Path, progress: bool = False) -> Evaluation:
+    """Score a model on a labelled folder: its recorded held-out block where present, else every image."""
+    folder = load_image_folder(data_dir)
+    indices = held_out(model, folder)
+    unknown = sorted(set(folder.labels[i] for i in indices) - set(model.classes_))
+    if unknown:
+        log.warning("classes the model does not know count as wrong: %s", ", ".join(unknown))
+    if not indices:
+        raise VisionError(f"no images to evaluate in {data_dir}")
+    return evaluate(model, [folder.paths[i] for i in indices], [folder.labels[i] for i in indices], progress)
