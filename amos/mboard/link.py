@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 
 #: The board's line settings (reference §3).
 BAUDRATE = 57600
+#: Most stale bytes thrown away before one request (about 0.7 s of line time).
+MAX_DISCARD = 4096
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,9 +197,12 @@ class MBoardLink:
                 return None
 
     def _discard_input(self) -> None:
-        pending = self._in_waiting()
-        if pending:
-            self._discarded += len(self._read(pending))
+        # Loop: some backends (socket://) report only "something is waiting".
+        # The cap keeps a babbling line from holding the loop forever.
+        discarded = 0
+        while discarded < MAX_DISCARD and (pending := self._in_waiting()):
+            discarded += len(self._read(min(pending, MAX_DISCARD - discarded)))
+        self._discarded += discarded
 
     def _check_open(self) -> None:
         if self._closed:
