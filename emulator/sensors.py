@@ -1,0 +1,101 @@
+"""Sensor channels as the real board sends them: physical values → raw bytes.
+
+Each channel inverts the reference's scaling (amos2.md, section 3, "Sensor
+channels and scaling"), so the production side's decoding turns the bytes
+back into the simulated values. Values the body model does not simulate
+(ultrasonic, IR, LDR, free inputs) get plausible constants for an open
+course. A ±1-byte noise, seeded per (seed, step), makes the channels look
+like ADC readings while keeping every reply a pure function of the step.
+Channel bytes are kept in 1..255 so only the sync byte is 0x00.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from emulator.joints import LEG_NAMES
+
+N_CHANNELS = 32
+
+#: Force on a foot that reads as a full contact (f = 1). The controller calls
+#: a foot down from f ≥ 0.05, i.e. from 0.5 N. Inferred, not from the robot.
+FOOT_FULL_SCALE_N = 10.0
+#: Foot channel (1-based) and its scaling f = (x − offset)/span, per leg.
+FOOT_CHANNELS: dict[str, tuple[int, float, float]] = {
+    "R2": (9, 30.0, 80.0), "L2": (10, 40.0, 70.0), "R1": (11, 60.0, 60.0),
+    "L1": (12, 30.0, 100.0), "R0": (13, 15.0, 75.0), "L0": (14, 40.0, 60.0),
+}
+#: Current (Zap 25): I = (x·5/256 − 2.5)/0.037.
+CURRENT_CHANNEL = 29
+CURRENT_A_PER_V = 1 / 0.037
+#: Inclinometer y (pitch) and x (roll); raw on the robot, so the scale is ours.
+INCLINE_Y_CHANNEL, INCLINE_X_CHANNEL = 7, 8
+INCLINE_BYTES_PER_DEG = 2.0
+#: Ultrasonic front right, left: ≥ 132 means nothing in range.
+ULTRASONIC_CHANNELS = (1, 2)
+ULTRASONIC_CLEAR = 200
+#: IR channel and its resting byte (a little above the scaling's zero: the ground).
+IR_CHANNELS: dict[str, tuple[int, int]] = {
+    "L2": (18, 3), "L0": (25, 3), "L1": (26, 3), "R0": (27, 3), "R1": (28, 8), "R2": (30, 3),
+}
+#: LDR right, middle, left: daylight.
+LDR_CHANNELS = (15, 23, 32)
+LDR_DAYLIGHT = 180
+#: Free 5 V input: tied high.
+FREE_5V_CHANNEL = 24
+#: Channels wired to nothing read the bottom of the scale.
+UNCONNECTED_BYTE = 1
+
+
+@dataclass(frozen=True)
+class SensorReading:
+    """The physical values the board measures (what `SensorEncoder` encodes)."""
+
+    step: int
+    foot_force_N: np.ndarray  # (6,) float64, LEG_NAMES order
+    current_A: float
+    pitch_deg: float
+
+
+def current_to_byte(current_a: float) -> int:
+    """Raw current byte for a current in amperes (the Zap 25 scaling inverted)."""
+    volts = current_a / CURRENT_A_PER_V + 2.5
+    return int(np.clip(round(volts * 256 / 5), 1, 255))
+
+
+class SensorEncoder:
+    """Turns a `SensorReading` into the 32 channel bytes of a reply."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.seed = seed
+        base = np.full(N_CHANNELS, float(UNCONNECTED_BYTE))
+        noisy = np.zeros(N_CHANNELS, dtype=bool)
+        for ch in ULTRASONIC_CHANNELS:
+            base[ch - 1], noisy[ch - 1] = ULTRASONIC_CLEAR, True
+        for ch, rest in IR_CHANNELS.values():
+            base[ch - 1], noisy[ch - 1] = rest, True
+        for ch in LDR_CHANNELS:
+            base[ch - 1], noisy[ch - 1] = LDR_DAYLIGHT, True
+        base[FREE_5V_CHANNEL - 1] = 255
+        for ch in (INCLINE_X_CHANNEL, INCLINE_Y_CHANNEL, CURRENT_CHANNEL):
+            noisy[ch - 1] = True
+        for ch, _, _ in FOOT_CHANNELS.values():
+            noisy[ch - 1] = True
+        self._base = base
+        self._noisy = noisy
+
+    def encode(self, reading: SensorReading) -> np.ndarray:
+        """Channel bytes, shape (32,) uint8, channel k at index k − 1."""
+        raw = self._base.copy()
+        force = np.asarray(reading.foot_force_N, dtype=np.float64)
+        for leg, f_n in zip(LEG_NAMES, force, strict=True):
+            ch, offset, span = FOOT_CHANNELS[leg]
+            raw[ch - 1] = offset + span * min(max(f_n / FOOT_FULL_SCALE_N, 0.0), 1.0)
+        raw[INCLINE_Y_CHANNEL - 1] = 128 + INCLINE_BYTES_PER_DEG * reading.pitch_deg
+        raw[INCLINE_X_CHANNEL - 1] = 128
+        raw[CURRENT_CHANNEL - 1] = current_to_byte(reading.current_A)
+        rng = np.random.default_rng([self.seed, reading.step])
+        raw += np.where(self._noisy, rng.integers(-1, 2, N_CHANNELS), 0)
+        return np.clip(np.rint(raw), 1, 255).astype(np.uint8)
