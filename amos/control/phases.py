@@ -50,9 +50,8 @@ def lift_onsets(commands: np.ndarray, min_rise: float = MIN_LIFT_RISE) -> dict[s
         x = commands[:, leg_motor_indices(leg)[1]]
         rising = np.concatenate(([False], np.diff(x) > 0.0, [False]))
         edges = np.diff(rising.astype(np.int8))
-        starts = np.flatnonzero(edges == 1)  # first row above its predecessor
-        ends = np.flatnonzero(edges == -1)  # one past the run's last rising row
-        peaks = x[ends - 1]
+        starts = np.flatnonzero(edges == 1) + 1  # a run's first row above its predecessor
+        peaks = x[np.flatnonzero(edges == -1)]  # a run's last (highest) row
         bases = x[starts - 1]
         onsets[leg] = [int(s) for s, r in zip(starts, peaks - bases) if r >= min_rise]
     return onsets
