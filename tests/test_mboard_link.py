@@ -259,3 +259,16 @@ def test_unopenable_port_raises_port_open_error(port):
 def test_bad_arguments(kwargs):
     with pytest.raises(ValueError):
         MBoardLink("loop://", **kwargs)
+
+
+def test_peer_that_never_reads_gives_a_write_timeout_not_a_hang():
+    master, slave = os.openpty()
+    try:
+        with MBoardLink(os.ttyname(slave), timeout=0.05) as link:
+            with pytest.raises(LinkTimeout, match="did not complete"):
+                for _ in range(100_000):  # the pty buffer holds a few hundred frames
+                    link.write_motors(np.zeros(19))
+            assert link.counters.timeouts == 1 and link.counters.frames_sent > 0
+    finally:
+        os.close(master)
+        os.close(slave)

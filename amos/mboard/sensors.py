@@ -17,20 +17,23 @@ N_CHANNELS = 32
 #: 32 channel bytes and the sync byte.
 REPLY_LEN = N_CHANNELS + 1
 
-# Channel numbers (1-based) in leg order R0 R1 R2 L0 L1 L2, with scaling
-# value = (x − offset) / scale from the reference table.
-_FOOT_CH = np.array([13, 11, 9, 14, 12, 10]) - 1
-_FOOT_OFFSET = np.array([15.0, 60.0, 30.0, 40.0, 30.0, 40.0])
-_FOOT_SCALE = np.array([75.0, 60.0, 80.0, 60.0, 100.0, 70.0])
-_IR_CH = np.array([27, 28, 30, 25, 26, 18]) - 1
-_IR_OFFSET = np.array([1.0, 5.0, 1.0, 1.0, 1.0, 1.0])
-_IR_SCALE = np.array([79.0, 50.0, 54.0, 79.0, 79.0, 54.0])
-_US_CH = np.array([1, 2]) - 1  # right, left
-_LDR_CH = np.array([15, 23, 32]) - 1  # right, middle, left
-_INCL_CH = np.array([7, 8]) - 1  # y, x
+# Every scaled sensor is value = clip((x − offset) / scale, low, high) with
+# x = channel byte (reference table); rows: (channel, offset, scale, low, high).
+_INF = np.inf
+_FOOT = [(13, 15, 75), (11, 60, 60), (9, 30, 80), (14, 40, 60), (12, 30, 100), (10, 40, 70)]
+_IR = [(27, 1, 79), (28, 5, 50), (30, 1, 54), (25, 1, 79), (26, 1, 79), (18, 1, 54)]
+# Ultrasonic: "if either < 132, both (x − 132)/(1 − 132), else both 0; clip ≥ 0".
+# Without the condition the clip already gives 0 for x ≥ 132, so one rule does.
+_ROWS = (
+    [(ch, off, sc, 0.0, 1.0) for ch, off, sc in _FOOT]  # leg order R0 R1 R2 L0 L1 L2
+    + [(ch, off, sc, 0.0, 1.0) for ch, off, sc in _IR]  # leg order
+    + [(1, 132, 1 - 132, 0.0, _INF), (2, 132, 1 - 132, 0.0, _INF)]  # right, left
+    + [(ch, 1, 249, -_INF, _INF) for ch in (15, 23, 32)]  # LDR right, middle, left
+    + [(7, 0, 1, -_INF, _INF), (8, 0, 1, -_INF, _INF)]  # inclinometer y, x
+)
+_CH = np.array([r[0] - 1 for r in _ROWS], dtype=np.intp)
+_OFF, _SCALE, _LOW, _HIGH = (np.array([r[k] for r in _ROWS], dtype=np.float64) for k in range(1, 5))
 _CURRENT_CH = 29 - 1
-#: Channel of the free 5 V input (raw only).
-FREE_INPUT_CHANNEL = 24
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,6 +46,7 @@ class SensorReading:
     ultrasonic: (2,) float64 (right, left), ≥ 0 (0 = nothing near).
     ldr: (3,) float64 (right, middle, left), (x − 1)/249.
     inclinometer: (2,) float64 (y, x), raw bytes (not fitted on the robot).
+    The free 5 V input (channel 24) and unmapped channels are only in raw.
     current_A: motor current in amperes (Zap 25).
     """
 
@@ -60,30 +64,24 @@ class SensorReading:
         return self.current_A * 5.0
 
 
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a.flags.writeable = False
-    return a
-
-
 def decode_reply(frame: bytes) -> SensorReading:
     """Decode one 33-byte reply; ProtocolError on a wrong length or sync byte."""
     if len(frame) != REPLY_LEN:
         raise ProtocolError(f"sensor reply must be {REPLY_LEN} bytes, got {len(frame)}")
     if frame[-1] != SYNC:
         raise ProtocolError(f"sensor reply ends with 0x{frame[-1]:02x}, expected sync 0x00")
-    raw = np.frombuffer(bytes(frame[:N_CHANNELS]), dtype=np.uint8)
-    x = raw.astype(np.float64)
-    # Reference: "if either < 132, both (x − 132)/(1 − 132), else both 0; clip ≥ 0".
-    # Without the condition the clip already gives 0 for x ≥ 132, so one rule does.
-    ultrasonic = np.maximum((x[_US_CH] - 132.0) / (1.0 - 132.0), 0.0)
+    raw = np.frombuffer(bytes(frame), dtype=np.uint8, count=N_CHANNELS)
+    v = (raw[_CH] - _OFF) / _SCALE
+    np.minimum(np.maximum(v, _LOW, out=v), _HIGH, out=v)
+    v.flags.writeable = False  # the fields below are read-only views of v
     return SensorReading(
         raw=raw,
-        foot=_frozen(np.clip((x[_FOOT_CH] - _FOOT_OFFSET) / _FOOT_SCALE, 0.0, 1.0)),
-        ir=_frozen(np.clip((x[_IR_CH] - _IR_OFFSET) / _IR_SCALE, 0.0, 1.0)),
-        ultrasonic=_frozen(ultrasonic),
-        ldr=_frozen((x[_LDR_CH] - 1.0) / 249.0),
-        inclinometer=_frozen(x[_INCL_CH]),
-        current_A=(float(raw[_CURRENT_CH]) * 5.0 / 256.0 - 2.5) / 0.037,
+        foot=v[0:6],
+        ir=v[6:12],
+        ultrasonic=v[12:14],
+        ldr=v[14:17],
+        inclinometer=v[17:19],
+        current_A=(int(raw[_CURRENT_CH]) * 5.0 / 256.0 - 2.5) / 0.037,
     )
 
 
