@@ -59,13 +59,17 @@ def main() -> int:
         f"Controller.step(): median {timing['median_us']:.1f} µs, p99 {timing['p99_us']:.1f} µs, "
         f"max {timing['max_us']:.1f} µs over {timing['steps']} steps"
     )
-    print("| c | period (ref) | PCPG rise (ref) | PCPG fall (ref) | TR range | duty | lift phases R0 R1 R2 L0 L1 L2 |")
+    print(
+        "| c | period (ref) | PCPG rise (ref) | PCPG fall (ref) | TR range | duty "
+        "| lift phases R0 R1 R2 L0 L1 L2 |"
+    )
     print("|---|---|---|---|---|---|---|")
     for c, f in figures.items():
         period, rise, fall = REFERENCE[c]
         phases = " ".join(f"{f.lift_phases[leg]:.3f}" for leg in ("R0", "R1", "R2", "L0", "L1", "L2"))
         print(
-            f"| {c} | {f.cpg_period:.2f} ({period}) | {f.rise_steps:.2f} ({rise}) | {f.fall_steps:.2f} ({fall}) "
+            f"| {c} | {f.cpg_period:.2f} ({period}) | {f.rise_steps:.2f} ({rise}) "
+            f"| {f.fall_steps:.2f} ({fall}) "
             f"| [{f.tr_range[0]:.4f}, {f.tr_range[1]:.4f}] | {f.duty_factor:.3f} | {phases} |"
         )
     return 0

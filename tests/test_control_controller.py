@@ -233,3 +233,12 @@ def test_any_input_schedule_gives_bounded_commands(schedule: list[tuple[float, W
         for _ in range(n):
             cmd = ctl.step().commands
             assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd) <= 1.0)
+
+
+def test_joint_map_agrees_with_the_board_side() -> None:
+    """amos and emulator implement the command ↔ angle table independently; they must agree."""
+    from emulator import joints as board
+
+    assert board.MOTOR_NAMES == MOTOR_NAMES and board.LEG_NAMES == LEG_NAMES
+    cmd = _trace(Controller(c=0.06, walk=Walk.LEFT), 300)
+    assert np.allclose(commands_to_degrees(cmd), [board.command_to_degrees(row) for row in cmd])

@@ -11,10 +11,10 @@ from hypothesis import strategies as st
 
 from amos.control import Controller, oscillation_period
 from amos.control.network import (
+    SO2CPG,
     DelayLine,
     PhaseSwitchingNetwork,
     PostProcessor,
-    SO2CPG,
     VelocityRegulatingNetwork,
 )
 
@@ -80,7 +80,7 @@ def test_pcpg_first_cycle_is_guarded() -> None:
     assert set(out[:first_up].tolist()) == {-1.0, 1.0}
     assert pcpg.delta_up > 0 and pcpg.delta_down > 0
     # Afterwards it ramps through intermediate values.
-    assert np.any((np.abs(out[first_up:]) < 0.9))
+    assert np.any(np.abs(out[first_up:]) < 0.9)
 
 
 def test_pcpg_output_formula() -> None:

@@ -43,7 +43,8 @@ def _is_tripod(phases: dict[str, float]) -> bool:
 
 
 def _one_at_a_time(phases: dict[str, float], min_gap: float = 0.05) -> bool:
-    return all(phase_distance(phases[p], phases[q]) > min_gap for p, q in itertools.combinations(LEG_NAMES, 2))
+    pairs = itertools.combinations(LEG_NAMES, 2)
+    return all(phase_distance(phases[p], phases[q]) > min_gap for p, q in pairs)
 
 
 def test_tripod_at_fast_gait() -> None:

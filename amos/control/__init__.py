@@ -3,8 +3,19 @@
 from amos.control.controller import Controller, ControlOutput, PreMotor, Walk
 from amos.control.errors import ControlError
 from amos.control.joints import commands_to_degrees
-from amos.control.names import CONTROL_PERIOD_S, LEG_NAMES, MOTOR_NAMES, leg_motor_indices
-from amos.control.phases import lift_onsets, lift_phases, oscillation_period, phase_distance, stance_mask
+from amos.control.names import (
+    CONTROL_PERIOD_S,
+    LEG_NAMES,
+    MOTOR_NAMES,
+    leg_motor_indices,
+)
+from amos.control.phases import (
+    lift_onsets,
+    lift_phases,
+    oscillation_period,
+    phase_distance,
+    stance_mask,
+)
 
 __all__ = [
     "CONTROL_PERIOD_S",

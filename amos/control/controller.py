@@ -27,10 +27,10 @@ import numpy as np
 from amos.control.errors import ControlError
 from amos.control.joints import JOINT_MAPS, MOTOR_KINDS
 from amos.control.network import (
+    SO2CPG,
     DelayLine,
     PhaseSwitchingNetwork,
     PostProcessor,
-    SO2CPG,
     VelocityRegulatingNetwork,
 )
 

@@ -8,7 +8,12 @@ import numpy as np
 
 from amos.control.controller import Controller, Walk
 from amos.control.network import PCPG_THRESHOLD
-from amos.control.phases import lift_onsets, lift_phases, oscillation_period, stance_mask
+from amos.control.phases import (
+    lift_onsets,
+    lift_phases,
+    oscillation_period,
+    stance_mask,
+)
 
 
 @dataclass(frozen=True)
