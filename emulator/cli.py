@@ -17,6 +17,7 @@ from emulator.errors import EmulatorError
 COMMAND_MODULES = (
     "emulator.serve",
     "emulator.sweep",
+    "emulator.textures",
 )
 DEFAULT_COMMAND = "serve"
 
