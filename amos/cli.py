@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "amos.control.cli",
     "amos.vision.cli",
     "amos.runtime.cli",
+    "amos.mboard.cli",
 )
 
 
