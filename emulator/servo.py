@@ -1,0 +1,70 @@
+"""The 19 HSP-5990TG position servos: speed- and torque-limited tracking, current draw."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from emulator.joints import LIMITS_DEG, MOTOR_NAMES
+
+
+@dataclass(frozen=True)
+class ServoSpec:
+    """One servo type's numbers (HSP-5990TG at 5 V)."""
+
+    #: No-load speed: about 0.1 s per 60 degrees.
+    speed_deg_s: float = 600.0
+    stall_torque_Nm: float = 2.9
+    #: Current at stall torque (above the no-load draw).
+    stall_current_A: float = 1.2
+    #: Current when turning at full speed without load.
+    no_load_current_A: float = 0.25
+    #: Position loop: commanded speed = gain · error, before the speed limit.
+    gain_per_s: float = 50.0
+
+
+class Servos:
+    """The 19 servos in MOTOR_NAMES order; angles in degrees.
+
+    Each servo turns towards its target at ``gain · error``, limited to the
+    no-load speed reduced linearly by the torque it works against (zero at
+    stall torque). A stuck servo stays where it is and draws stall current.
+    """
+
+    def __init__(self, initial_deg: np.ndarray, spec: ServoSpec = ServoSpec()) -> None:
+        self.spec = spec
+        self.angle_deg = np.clip(np.asarray(initial_deg, dtype=np.float64), LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])
+        self.target_deg = self.angle_deg.copy()
+        self.velocity_deg_s = np.zeros(len(MOTOR_NAMES))
+        self.stuck = np.zeros(len(MOTOR_NAMES), dtype=bool)
+
+    def set_targets(self, angles_deg: np.ndarray) -> None:
+        """Targets (19,) float degrees, clipped to the joint limits."""
+        angles = np.asarray(angles_deg, dtype=np.float64)
+        if angles.shape != (len(MOTOR_NAMES),) or not np.all(np.isfinite(angles)):
+            raise ValueError(f"servo targets must be 19 finite angles in degrees, got shape {angles.shape}")
+        self.target_deg = np.clip(angles, LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])
+
+    def stick(self, index: int) -> None:
+        """Freeze servo `index` at its present angle."""
+        self.stuck[index] = True
+
+    def step(self, dt: float, torque_Nm: np.ndarray) -> None:
+        """Advance by dt seconds; torque_Nm (19,) is the torque each servo last exerted."""
+        spec = self.spec
+        wanted = spec.gain_per_s * (self.target_deg - self.angle_deg)
+        # Torque helping the motion does not slow the servo; torque against it does.
+        against = np.where(np.sign(wanted) == np.sign(torque_Nm), np.abs(torque_Nm), 0.0)
+        limit = spec.speed_deg_s * np.clip(1.0 - against / spec.stall_torque_Nm, 0.05, 1.0)
+        velocity = np.clip(wanted, -limit, limit)
+        velocity[self.stuck] = 0.0
+        self.velocity_deg_s = velocity
+        self.angle_deg = np.clip(self.angle_deg + velocity * dt, LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])
+
+    def current_A(self, torque_Nm: np.ndarray) -> np.ndarray:
+        """Current (19,) float A each servo draws at torque_Nm (19,) and its present speed."""
+        spec = self.spec
+        load = np.minimum(np.abs(torque_Nm) / spec.stall_torque_Nm, 1.0)
+        load[self.stuck] = 1.0
+        return spec.stall_current_A * load + spec.no_load_current_A * np.abs(self.velocity_deg_s) / spec.speed_deg_s
