@@ -95,3 +95,14 @@ def test_foot_contact_state_contact_and_swing():
     # the previous output feeds back: a swing leg just touching down is not yet −1
     back = foot_contact_state(np.ones(6), np.ones(6))
     np.testing.assert_allclose(back, np.tanh(-3.0))
+
+
+@settings(max_examples=300)
+@given(st.binary(max_size=40))
+def test_decode_reply_of_any_bytes_raises_only_protocol_error(data):
+    try:
+        reading = decode_reply(data)
+    except ProtocolError:
+        assert len(data) != REPLY_LEN or data[-1] != 0
+        return
+    assert len(data) == REPLY_LEN and data[-1] == 0 and reading.raw.tobytes() == data[:32]
