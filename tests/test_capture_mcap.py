@@ -33,7 +33,7 @@ def _record(path, steps=100, chunk_interval_s=1.0):
 def test_capture_opens_with_the_mcap_reader_and_holds_the_topics(tmp_path):
     path = tmp_path / "run.mcap"
     rec = _record(path)
-    assert rec.stats.messages == 100 * 2 + 10 + 1
+    assert rec.stats.messages == rec.stats.written == 100 * 2 + 10 + 1
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()

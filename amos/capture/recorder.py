@@ -39,9 +39,10 @@ _STOP = object()
 
 @dataclass(frozen=True)
 class RecorderStats:
-    """What the recorder wrote so far (``max_queue``: deepest backlog seen by the writer)."""
+    """Messages accepted by ``write``, messages and chunks in the file so far, deepest backlog."""
 
     messages: int
+    written: int
     chunks: int
     max_queue: int
 
@@ -90,6 +91,7 @@ class Recorder:
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._error: BaseException | None = None
         self._closed = False
+        self._accepted = 0
         self._messages = 0
         self._chunks = 0
         self._max_queue = 0
@@ -121,6 +123,8 @@ class Recorder:
             data = encode_message(message)
         except (TypeError, ValueError) as exc:
             raise CaptureError(f"message on {topic} cannot be written as JSON: {exc}") from exc
+        with self._lock:
+            self._accepted += 1
         self._queue.put(("msg", topic, data, int(log_time_ns)))
 
     def write_image(
@@ -145,7 +149,7 @@ class Recorder:
 
     @property
     def stats(self) -> RecorderStats:
-        return RecorderStats(self._messages, self._chunks, self._max_queue)
+        return RecorderStats(self._accepted, self._messages, self._chunks, self._max_queue)
 
     def close(self) -> None:
         """Write what is queued, the summary and the footer; idempotent."""
