@@ -207,6 +207,11 @@ def _padded_integral(gray: np.ndarray, max_scale: float) -> tuple[np.ndarray, in
     return _integral(padded), margin
 
 
+def _boundary(coord: np.ndarray, margin: int) -> np.ndarray:
+    """Padded-integral index of the pixel boundary nearest to ``coord`` (pixel centres at integers)."""
+    return np.floor(coord + np.float32(0.5)).astype(np.intp) + margin
+
+
 def _chunks(kps: np.ndarray):
     """Index arrays of at most ``_CHUNK`` keypoints, taken in order of y so lookups stay close in memory."""
     order = np.argsort(kps[:, 1], kind="stable")
@@ -228,9 +233,8 @@ def _orientations(integral: np.ndarray, margin: int, kps: np.ndarray) -> np.ndar
     for rows in _chunks(kps):
         n = len(rows)
         x, y, s = (kps[rows, c, None] for c in range(3))
-        offset = np.float32(margin + 0.5)
-        bx = np.floor(x + offset + k * s).astype(np.intp)  # (n, 17) integral columns of the cell boundaries
-        by = np.floor(y + offset + k * s).astype(np.intp)
+        bx = _boundary(x + k * s, margin)  # (n, 17) integral columns of the cell boundaries
+        by = _boundary(y + k * s, margin)
         corners = flat[(by * width)[:, :, None] + bx[:, None, :]]  # (n, 17, 17)
         strips = corners[:, 1:, :] - corners[:, :-1, :]
         sums = (strips[:, :, 1:] - strips[:, :, :-1]).astype(np.float32)  # (n, 16, 16) cell sums
@@ -282,10 +286,10 @@ def _descriptors(integral: np.ndarray, margin: int, kps: np.ndarray, upright: bo
         theta = np.zeros_like(x) if upright else kps[rows, 3, None]
         cos, sin = np.cos(theta) * s, np.sin(theta) * s
         side = np.maximum(np.rint(s), 1).astype(np.intp)  # (n, 1)
-        start = margin + 0.5 - side.astype(np.float32) / 2
-        qx = (x + start + cos * u)[:, None, :] - (sin * u)[:, :, None]  # (n, 21, 21): row v, column u
-        qy = (y + start + sin * u)[:, None, :] + (cos * u)[:, :, None]
-        top_left = qy.astype(np.intp) * width + qx.astype(np.intp)  # truncation is floor: the margin keeps q > 0
+        half = side.astype(np.float32) / 2
+        left = (x - half + cos * u)[:, None, :] - (sin * u)[:, :, None]  # (n, 21, 21): row v, column u
+        top = (y - half + sin * u)[:, None, :] + (cos * u)[:, :, None]
+        top_left = _boundary(top, margin) * width + _boundary(left, margin)
         side = side[:, :, None]
         top_right = top_left + side
         bottom_left = top_left + side * width
