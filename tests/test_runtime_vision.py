@@ -1,0 +1,194 @@
+"""Camera → real terrain classifier → gait selector inside the running stack (real images, pty board)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import pytest
+
+from amos.capture import read_capture
+from amos.runtime import EXIT_OK, RunConfig, run_stack
+
+from test_runtime_stack import PtyBoard
+
+vision = pytest.importorskip("amos.vision")
+
+
+@pytest.fixture(scope="session")
+def trained(terrain_dir):
+    """A small SURF model trained on real images, and held-out images it classifies confidently."""
+    paths, labels = [], []
+    for name in ("floor", "gravel", "grass", "sand"):
+        files = sorted((terrain_dir / name).glob("*.jpg"))
+        paths += files[:12]
+        labels += [name] * 12
+    model = vision.TerrainClassifier(features="surf", vocabulary_size=20).fit(paths, labels)
+    sure: dict[str, list[Path]] = {}
+    for name in ("gravel", "grass"):
+        for path in sorted((terrain_dir / name).glob("*.jpg"))[100:160]:
+            result = model.classify(cv2.imread(str(path)))
+            if result.terrain == name and result.confidence >= 0.6:
+                sure.setdefault(name, []).append(path)
+    assert len(sure.get("gravel", [])) >= 8 and len(sure.get("grass", [])) >= 2
+    return model, sure
+
+
+@pytest.fixture
+def pty_board():
+    b = PtyBoard()
+    yield b
+    b.close()
+
+
+def _folder(tmp_path: Path, files: list[Path]) -> Path:
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, src in enumerate(files):
+        shutil.copy(src, folder / f"{i:03d}.jpg")
+    return folder
+
+
+def test_sustained_terrain_switches_the_gait_and_one_wrong_frame_does_not(trained, pty_board, tmp_path):
+    model, sure = trained
+    # gravel, grass (one wrong frame), then gravel x3: one switch stiff → rough, at the 4th frame.
+    folder = _folder(tmp_path, sure["gravel"][:1] + sure["grass"][:1] + sure["gravel"][1:4])
+    capture = tmp_path / "run.mcap"
+    config = RunConfig(
+        port=pty_board.path, camera=str(folder), clock="lockstep", frame_every=4,
+        duration_s=1.0, hysteresis_frames=3, confidence_threshold=0.5, record=capture,
+    )
+    summary = run_stack(config, classifier=model)
+    assert summary.exit_code == EXIT_OK and summary.classifications == 5
+    assert [s["group"] for s in summary.gait_switches] == ["rough"]
+    switch = summary.gait_switches[0]
+    assert switch["step"] == 16 and switch["frame"] == 4 and switch["c"] == 0.06
+    assert "3 consecutive" in switch["reason"]
+    assert summary.c == 0.06 and summary.gait == "tetrapod"
+    assert "camera ended" in " ".join(summary.warnings)
+    cap = read_capture(capture)
+    cs = [m.message["c"] for m in cap.topic("/control/commands")]
+    # The switch takes effect on the step whose classification triggered it.
+    assert cs[:16] == [0.19] * 16 and cs[16:] == [0.06] * (27 - 16)
+    images = cap.topic("/camera/image")
+    assert len(images) == 5 and images[0].log_time_ns == 0 and images[1].log_time_ns == 4 * 37_200_000
+    import base64
+    assert base64.b64decode(images[2].message["data"]) == (folder / "002.jpg").read_bytes()
+    decisions = [m.message for m in cap.topic("/gait/decision")]
+    assert decisions[0]["reason"].startswith("start") and decisions[1]["group"] == "rough"
+    cls = cap.topic("/vision/classification")
+    assert [m.message["terrain"] for m in cls] == ["gravel", "grass", "gravel", "gravel", "gravel"]
+
+
+def test_lockstep_runs_are_repeatable(trained, tmp_path):
+    model, sure = trained
+    folder = _folder(tmp_path, sure["gravel"][:6])
+    outputs = []
+    for i in range(2):
+        board = PtyBoard()
+        try:
+            capture = tmp_path / f"r{i}.mcap"
+            run_stack(
+                RunConfig(port=board.path, camera=str(folder), clock="lockstep", frame_every=2,
+                          duration_s=0.5, hysteresis_frames=2, record=capture),
+                classifier=model,
+            )
+        finally:
+            board.close()
+        cap = read_capture(capture)
+        outputs.append(
+            [(m.topic, m.log_time_ns, m.message) for m in cap
+             if m.topic in ("/control/commands", "/gait/decision", "/mboard/tx")]
+        )
+    assert outputs[0] == outputs[1]
+
+
+class FailingAfter:
+    """A real classifier that raises on every frame after the first ``n`` (fault injection)."""
+
+    def __init__(self, model, n: int) -> None:
+        self.model, self.n, self.calls = model, n, 0
+
+    def classify(self, frame):
+        self.calls += 1
+        if self.calls > self.n:
+            raise RuntimeError("GPU fell off")
+        return self.model.classify(frame)
+
+
+def test_classifier_exception_keeps_the_last_gait(trained, pty_board, tmp_path):
+    model, sure = trained
+    folder = _folder(tmp_path, sure["gravel"][:8])
+    summary = run_stack(
+        RunConfig(port=pty_board.path, camera=str(folder), clock="lockstep", frame_every=2,
+                  duration_s=0.6, hysteresis_frames=2),
+        classifier=FailingAfter(model, 2),
+    )
+    assert summary.exit_code == EXIT_OK
+    assert summary.classifications == 2 and summary.vision_errors == 6
+    assert summary.c == 0.06 and summary.gait == "tetrapod"
+    assert "GPU fell off" in summary.vision_problem
+    assert any("keeping gait tetrapod" in w for w in summary.warnings)
+
+
+class Hanging:
+    """A classifier that never answers (until released)."""
+
+    def __init__(self) -> None:
+        self.release = threading.Event()
+
+    def classify(self, frame):
+        self.release.wait(30)
+        raise RuntimeError("released")
+
+
+def test_silent_classifier_is_reported_and_the_legs_keep_walking(trained, pty_board, tmp_path):
+    _, sure = trained
+    hanging = Hanging()
+    folder = _folder(tmp_path, sure["gravel"][:3])
+    try:
+        summary = run_stack(
+            RunConfig(port=pty_board.path, camera=str(folder), clock="lockstep", frame_every=2,
+                      duration_s=1.0, classifier_timeout_s=0.3),
+            classifier=hanging,
+        )
+    finally:
+        hanging.release.set()
+    assert summary.exit_code == EXIT_OK and summary.steps == 27
+    assert summary.classifications == 0 and summary.c == 0.19
+    assert "no classification" in summary.vision_problem
+    assert any("classifier silent" in w for w in summary.warnings)
+
+
+def test_realtime_vision_never_blocks_the_loop(trained, pty_board, tmp_path):
+    model, sure = trained
+    folder = _folder(tmp_path, sure["gravel"][:8])
+    summary = run_stack(
+        RunConfig(port=pty_board.path, camera=str(folder), clock="realtime", duration_s=1.5, hysteresis_frames=2),
+        classifier=model,
+    )
+    assert summary.exit_code == EXIT_OK and summary.steps == 40
+    assert summary.classifications >= 2 and summary.group == "rough"
+
+
+def test_cli_with_a_model_file(trained, pty_board, tmp_path):
+    model, sure = trained
+    path = tmp_path / "terrain.model"
+    model.save(path)
+    folder = _folder(tmp_path, sure["gravel"][:4])
+    capture = tmp_path / "cli.mcap"
+    result = subprocess.run(
+        [sys.executable, "-m", "amos", "run", "--port", pty_board.path, "--camera", str(folder),
+         "--model", str(path), "--clock", "lockstep", "--frame-every", "2", "--hysteresis", "2",
+         "--duration", "0.5", "--record", str(capture), "--json"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    meta = read_capture(capture).metadata["amos"]
+    assert meta["model"] == str(path) and len(meta["model_sha256"]) == 64
+    assert '"group": "rough"' in result.stdout
