@@ -31,7 +31,14 @@ FEATURES = ("sift", "surf", "hue", "sift+hue", "surf+hue")
 
 #: The paper's configuration (Zenker et al. 2013): SIFT keypoints on the whole frame,
 #: k-means words, L1 histograms, RBF SVM. Kept for comparison beside the defaults.
-PAPER_CONFIG = {"features": "sift", "kernel": "rbf", "max_side": None, "root_sift": False, "power": 1.0}
+PAPER_CONFIG = {
+    "features": "sift",
+    "kernel": "rbf",
+    "max_side": None,
+    "contrast_threshold": 0.04,
+    "root_sift": False,
+    "power": 1.0,
+}
 
 
 @dataclass(frozen=True)
@@ -53,7 +60,7 @@ def build_pipeline(
     gamma: float | None = None,
     max_side: int | None = 320,
     max_keypoints: int | None = None,
-    contrast_threshold: float = 0.04,
+    contrast_threshold: float = 0.01,
     root_sift: bool = False,
     hessian_threshold: float = 100.0,
     power: float = 1.0,
@@ -125,7 +132,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         gamma: float | None = None,
         max_side: int | None = 320,
         max_keypoints: int | None = None,
-        contrast_threshold: float = 0.04,
+        contrast_threshold: float = 0.01,
         root_sift: bool = False,
         hessian_threshold: float = 100.0,
         power: float = 1.0,

@@ -1,0 +1,92 @@
+"""``amos vision``: train, classify and evaluate terrain models."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+FEATURE_CHOICES = ("sift", "surf", "hue", "sift+hue", "surf+hue")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("vision", help="terrain classifier: train, classify, evaluate")
+    sub = parser.add_subparsers(dest="vision_command", required=True)
+
+    train = sub.add_parser("train", help="train a model on DATA_DIR/<class>/<image>")
+    train.add_argument("data_dir", metavar="DATA_DIR")
+    train.add_argument("--features", choices=FEATURE_CHOICES, default="sift")
+    train.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
+    train.add_argument("--train-per-class", type=int, default=None, metavar="N", help="training images per class (default: all outside the held-out block)")
+    train.add_argument("--vocabulary-size", type=int, default=None, metavar="K")
+    train.add_argument("--kernel", choices=("chi2", "rbf"), default=None)
+    train.add_argument("--paper", action="store_true", help="the paper's configuration (keypoint SIFT, RBF kernel, full frames)")
+    train.add_argument("--seed", type=int, default=0, help="chooses the held-out block and seeds k-means")
+    train.add_argument("--json", action="store_true", help="print the training report as JSON")
+    train.set_defaults(func=_train)
+
+    classify = sub.add_parser("classify", help="classify image files")
+    classify.add_argument("model", metavar="MODEL")
+    classify.add_argument("images", nargs="+", metavar="IMAGE")
+    classify.add_argument("--json", action="store_true", help="one JSON object per image")
+    classify.set_defaults(func=_classify)
+
+    evaluate = sub.add_parser(
+        "evaluate",
+        help="accuracy on DATA_DIR: the held-out block the model recorded at training, else every image",
+    )
+    evaluate.add_argument("model", metavar="MODEL")
+    evaluate.add_argument("data_dir", metavar="DATA_DIR")
+    evaluate.add_argument("--json", action="store_true")
+    evaluate.set_defaults(func=_evaluate)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from amos.vision.classifier import PAPER_CONFIG
+    from amos.vision.training import train_classifier
+
+    params = dict(PAPER_CONFIG) if args.paper else {}
+    params.pop("features", None)
+    if args.vocabulary_size is not None:
+        params["vocabulary_size"] = args.vocabulary_size
+    if args.kernel is not None:
+        params["kernel"] = args.kernel
+    model, report = train_classifier(
+        args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=True, **params
+    )
+    model.save(args.out)
+    if args.json:
+        print(json.dumps(report.to_dict()))
+    else:
+        held = f", held-out accuracy {report.test.accuracy:.3f} on {report.test.n}" if report.test else ""
+        print(f"trained on {report.n_train} images ({report.skipped} skipped) in {report.seconds:.1f} s{held}; wrote {args.out}")
+    return 0
+
+
+def _classify(args: argparse.Namespace) -> int:
+    from amos.vision.classifier import load_model
+    from amos.vision.images import read_image
+
+    model = load_model(args.model)
+    for path in args.images:
+        result = model.classify(read_image(path))
+        if args.json:
+            print(json.dumps({"image": path, "class": result.terrain, "group": result.group,
+                              "confidence": result.confidence, "ms": result.latency_ms,
+                              "probabilities": result.probabilities}))
+        else:
+            print(f"{path}: {result.terrain} ({result.group}) confidence {result.confidence:.2f}, {result.latency_ms:.1f} ms")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from amos.vision.classifier import load_model
+    from amos.vision.training import evaluate_folder
+
+    result = evaluate_folder(load_model(args.model), args.data_dir, progress=not args.json)
+    if args.json:
+        print(json.dumps(result.to_dict()))
+    else:
+        print(f"accuracy {result.accuracy:.3f} on {result.n} images")
+        for name, stats in result.per_class.items():
+            print(f"  {name:>12}: recall {stats['recall']:.3f}, precision {stats['precision']:.3f}, n {stats['n']}")
+    return 0
