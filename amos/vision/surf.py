@@ -38,6 +38,9 @@ from amos.vision.errors import VisionError
 #: Keypoint columns: x, y (pixels, pixel centres at integers), scale (sigma), orientation (radians), response.
 KEYPOINT_COLUMNS = ("x", "y", "scale", "orientation", "response")
 DESCRIPTOR_SIZE = 64
+#: Gives keypoint counts like OpenCV SIFT's defaults on the robot's 640x360 terrain frames
+#: (median 280 against SIFT's 239 over 42 frames; see benchmarks/RESULTS-surf.md).
+DEFAULT_HESSIAN_THRESHOLD = 15.0
 
 _SIGMA_PER_SIZE = 1.2 / 9.0  # a 9x9 box filter approximates a Gaussian second derivative with sigma 1.2
 _DXY_WEIGHT = 0.81  # (0.9)^2, the paper's relative weight that balances the box-filter determinant
@@ -318,7 +321,7 @@ class Surf:
 
     def __init__(
         self,
-        hessian_threshold: float = 300.0,
+        hessian_threshold: float = DEFAULT_HESSIAN_THRESHOLD,
         n_octaves: int = 4,
         n_scales: int = 4,
         upright: bool = False,
