@@ -1,0 +1,137 @@
+"""Triage pictures (matplotlib, Agg): the gait diagram and the terrain / c / current timeline."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from amos.control import CONTROL_PERIOD_S
+from hil.triage_data import RunData
+
+_GAIT_COLOURS = {"tripod": "tab:green", "tetrapod": "tab:orange", "wave": "tab:blue", "unknown": "tab:red"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _terrain_bands(run: RunData) -> list[tuple[float, str]]:
+    """(start time s, terrain) where the ground truth terrain under the body changes."""
+    out: list[tuple[float, str]] = []
+    for i, t in enumerate(run.truth):
+        terrain = t.get("terrain") if t else None
+        if isinstance(terrain, str) and (not out or out[-1][1] != terrain):
+            out.append((i * CONTROL_PERIOD_S, terrain))
+    return out
+
+
+def _switch_events(run: RunData) -> list[tuple[float, str]]:
+    out = []
+    for d in run.decisions:
+        step, gait = d.message.get("step"), d.message.get("gait")
+        if isinstance(step, int) and step > run.step0 and d.message.get("previous_c") != d.message.get("c"):
+            out.append((run.time_s(step), f"→{gait}"))
+    return out
+
+
+def plot_gait(run: RunData, analysis: Any, path: Path) -> Path:
+    """The bench's gait diagram (hil.analysis.plot_gait_diagram) with terrain bands and switches."""
+    from hil.analysis import plot_gait_diagram
+
+    name = run.metadata.get("scenario", "") or run.capture.path.stem
+    return plot_gait_diagram(
+        analysis.contact,
+        path,
+        period_s=CONTROL_PERIOD_S,
+        title=f"{name}: gait diagram ({analysis.gait}, {len(analysis.cycles)} cycles)",
+        segments=_terrain_bands(run),
+        cycles=analysis.cycles,
+        events=_switch_events(run),
+    )
+
+
+def _class_series(values: list[str | None], order: list[str]) -> np.ndarray:
+    return np.array([order.index(v) if v in order else math.nan for v in values], dtype=np.float64)
+
+
+def plot_timeline(run: RunData, miss_list: list[dict[str, Any]], path: Path) -> Path:
+    """Three panels against time: terrain (truth under body and camera, classified), c, current."""
+    plt = _pyplot()
+    t = np.arange(run.steps) * CONTROL_PERIOD_S
+    body = [r.get("terrain") if r else None for r in run.truth]
+    camera = [run.camera_terrain(run.step0 + i) for i in range(run.steps)] if run.has_truth else [None] * run.steps
+    cls_t, cls_v = [], []
+    for m in run.classifications:
+        step, terrain = m.message.get("step"), m.message.get("terrain")
+        if isinstance(step, int) and isinstance(terrain, str):
+            cls_t.append(run.time_s(step))
+            cls_v.append(terrain)
+    order = sorted({v for v in body + camera + cls_v if isinstance(v, str)})
+    missed = {m["step"] for m in miss_list}
+
+    width = min(max(8.0, t[-1] / 3 if len(t) else 8.0), 40.0)
+    fig, (ax_t, ax_c, ax_i) = plt.subplots(3, 1, sharex=True, figsize=(width, 6.4),
+                                           gridspec_kw={"height_ratios": [2, 1, 1]})
+    if order:
+        if run.has_truth:
+            ax_t.step(t, _class_series(body, order), where="post", color="0.55", lw=6, alpha=0.6,
+                      label="under the body (truth)")
+            ax_t.step(t, _class_series(camera, order), where="post", color="k", lw=1.2, ls="--",
+                      label="under the camera (truth)")
+        if cls_v:
+            y = _class_series(cls_v, order)
+            steps = [m.message.get("step") for m in run.classifications if isinstance(m.message.get("terrain"), str)]
+            bad = np.array([s in missed for s in steps], dtype=bool)
+            ax_t.plot(np.array(cls_t)[~bad], y[~bad], "o", ms=3, color="tab:green", label="classified")
+            if bad.any():
+                ax_t.plot(np.array(cls_t)[bad], y[bad], "x", ms=7, mew=2, color="tab:red", label="classified (miss)")
+        ax_t.set_yticks(range(len(order)), order)
+        ax_t.set_ylim(-0.6, len(order) - 0.4)
+    ax_t.set_ylabel("terrain")
+    ax_t.legend(loc="upper left", fontsize=7, ncol=4, framealpha=0.8)
+    title = run.metadata.get("scenario", "") or run.capture.path.stem
+    ax_t.set_title(f"{title}: terrain, selected c and current")
+
+    ax_c.step(t, run.c, where="post", color="tab:purple")
+    names = {}
+    for d in run.decisions:
+        c, gait = d.message.get("c"), d.message.get("gait")
+        if isinstance(c, (int, float)) and isinstance(gait, str):
+            names[float(c)] = gait
+    for c, gait in names.items():
+        ax_c.axhline(c, color=_GAIT_COLOURS.get(gait, "0.5"), lw=0.8, ls=":")
+        ax_c.text(t[-1] if len(t) else 0, c, f" {gait}", fontsize=7, va="center",
+                  color=_GAIT_COLOURS.get(gait, "0.3"))
+    finite = run.c[np.isfinite(run.c)]
+    if finite.size:
+        lo, hi = float(finite.min()), float(finite.max())
+        pad = max(0.01, (hi - lo) * 0.15)
+        ax_c.set_ylim(lo - pad, hi + pad)
+    ax_c.set_ylabel("c")
+
+    ax_i.plot(t, run.current_A, color="tab:blue", lw=0.8, label="measured (sensors)")
+    if run.has_truth:
+        truth_i = np.array([float(r.get("current_A", math.nan)) if r else math.nan for r in run.truth])
+        ax_i.plot(t, truth_i, color="tab:orange", lw=0.6, alpha=0.8, label="emulator (truth)")
+    ax_i.set_ylabel("current (A)")
+    ax_i.set_xlabel("time (s)")
+    ax_i.legend(loc="upper left", fontsize=7, ncol=2, framealpha=0.8)
+    for ax in (ax_t, ax_c, ax_i):
+        for step in (e.message.get("step") for e in run.errors):
+            if isinstance(step, int):
+                ax.axvline(run.time_s(step), color="tab:red", lw=0.6, alpha=0.5)
+        ax.grid(axis="x", color="0.9")
+    if len(t):
+        ax_i.set_xlim(0, t[-1] + CONTROL_PERIOD_S)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

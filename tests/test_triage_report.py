@@ -1,0 +1,273 @@
+"""`amos-hil triage` on captures of a real in-process lockstep run (controller + codec + emulator body).
+
+The capture is made here, not by the bench runner, so that misses and link
+faults are injected at known steps: the controller (amos.control) drives the
+emulator's body (emulator.body) through the real motor codec, board protocol
+and sensor encoder/decoder; the gait selector is the stack's own; the camera
+is the emulator's renderer; the "classifier" names the terrain under the
+camera except on the frames listed in ``miss_frames``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from amos.capture import TOPICS, Recorder
+from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller
+from amos.gait import GaitSelector, load_gait_table
+from amos.mboard.codec import SENSOR_REQUEST, encode_motors
+from amos.mboard.sensors import decode_reply
+from emulator.board import BoardProtocol, MotorFrame, SensorRequest
+from emulator.body import Robot
+from emulator.camera import CAMERA_AHEAD_M, CameraRenderer, CameraView, TextureImages
+from emulator.course import TERRAIN_CLASSES, parse_course
+from emulator.sensors import SensorEncoder, SensorReading
+from emulator.truth import truth_record
+from emulator.wiring import bytes_to_degrees
+from hil.cli import main as hil_main
+from hil.triage import triage
+
+SCENARIO = """\
+name = "unit-triage"
+duration_s = 16.0
+frame_every = 4
+
+[[segment]]
+terrain = "floor"
+length_m = 0.5
+gait = "tripod"
+
+[[segment]]
+terrain = "sand"
+length_m = 0.25
+gait = "wave"
+
+[[segment]]
+terrain = "floor"
+length_m = 10.0
+gait = "tripod"
+"""
+STEPS = 430
+MISS_FRAMES = (5, 6, 30, 61)  # camera frames the classifier gets wrong
+ERROR_STEPS = (200, 201, 300)  # exchanges that fail (no sensor reading that step)
+WRONG = {"floor": "grass", "sand": "gravel", "gravel": "sand", "grass": "floor"}
+
+
+class _Cls:
+    def __init__(self, terrain: str) -> None:
+        self.terrain, self.group, self.confidence = terrain, TERRAIN_CLASSES[terrain], 0.9
+
+
+def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, truth=True,
+               assertions=None, steps=STEPS) -> dict:
+    """Record a lockstep run to ``path``; returns what was injected (for the checks)."""
+    course = parse_course(SCENARIO)
+    robot, board, encoder = Robot(course, seed=1), BoardProtocol(), SensorEncoder(1)
+    selector = GaitSelector(load_gait_table(), hysteresis_frames=2)
+    controller = Controller(c=selector.c)
+    renderer = CameraRenderer(TextureImages(seed=0, size=64), size=(96, 64))
+    meta = {"scenario": "unit-triage", "clock": "lockstep", "scenario_toml": SCENARIO}
+    injected = {"misses": [], "frames": 0}
+    with Recorder(path, meta) as rec:
+        rec.register_all(TOPICS)
+        rec.register("/emulator/truth", "hil.Truth", {"type": "object"})
+        rec.register("/hil/assertions", "hil.Assertion", {"type": "object"})
+        state = robot.state
+        rec.write("/gait/decision", {"step": 0, "previous_group": "stiff", "group": "stiff", "previous_c": 0.19,
+                                     "c": 0.19, "gait": "tripod", "terrain": "", "confidence": 0.0, "frames": 0,
+                                     "reason": "start"}, 0)
+        for step in range(steps):
+            t = step * int(CONTROL_PERIOD_S * 1e9)
+            if step % 4 == 0:
+                frame = step // 4
+                view = CameraView(step, state.x_m + CAMERA_AHEAD_M, state.speed_m_s,
+                                  course.terrain_at(state.x_m + CAMERA_AHEAD_M).terrain)
+                rec.write_image("/camera/image", renderer.jpeg(view), t)
+                terrain = WRONG[view.terrain] if frame in miss_frames else view.terrain
+                if frame in miss_frames:
+                    injected["misses"].append((step, frame, terrain, view.terrain))
+                cls = _Cls(terrain)
+                rec.write("/vision/classification", {"step": step, "frame": frame, "terrain": terrain,
+                                                     "group": cls.group, "confidence": 0.9, "latency_ms": 1.0,
+                                                     "probabilities": {terrain: 0.9}}, t)
+                decision = selector.update(cls)
+                if decision is not None:
+                    rec.write("/gait/decision", decision.to_dict() | {"step": step}, t)
+                injected["frames"] += 1
+            controller.c = selector.c
+            out = controller.step()
+            rec.write("/control/neurons", {"step": step, "c": out.c, "walk": "forward", "cpg": out.cpg,
+                                           "pcpg": out.pcpg, "psn": out.psn, "premotor": {}}, t)
+            rec.write("/control/commands", {"step": step, "c": out.c,
+                                            "commands": dict(zip(MOTOR_NAMES, out.commands.tolist()))}, t)
+            tx = encode_motors(out.commands)
+            for ev in board.receive_data(tx):
+                if isinstance(ev, MotorFrame):
+                    robot.set_targets(bytes_to_degrees(ev.ports))
+            robot.step()
+            state = robot.state
+            if truth:
+                rec.write("/emulator/truth", truth_record(step + 1, state, np.zeros(19), step + 1, []), t)
+            if step in error_steps:
+                rec.write("/mboard/tx", {"step": step, "length": len(tx), "hex": tx.hex()}, t)
+                rec.write("/mboard/errors", {"step": step, "kind": "LinkTimeout", "message": "no reply in 0.2 s",
+                                             "consecutive": 1 + (step - 1 in error_steps)}, t)
+                rec.write("/run/events", {"step": step, "source": "link", "level": "warning",
+                                          "message": f"step {step}: LinkTimeout"}, t)
+                continue
+            (ev,) = board.receive_data(SENSOR_REQUEST)
+            assert isinstance(ev, SensorRequest)
+            reply = board.reply(encoder.encode(SensorReading(step, state.foot_force_N, state.current_A,
+                                                             state.pitch_deg)))
+            rec.write("/mboard/tx", {"step": step, "length": len(tx) + 2, "hex": (tx + SENSOR_REQUEST).hex()}, t)
+            rec.write("/mboard/rx", {"step": step, "length": len(reply), "hex": reply.hex()}, t)
+            r = decode_reply(reply)
+            rec.write("/mboard/sensors", {"step": step, "foot": r.foot, "ir": r.ir, "ultrasonic": r.ultrasonic,
+                                          "ldr": r.ldr, "inclinometer": r.inclinometer,
+                                          "current_A": r.current_A}, t)
+        t_end = steps * int(CONTROL_PERIOD_S * 1e9)
+        for a in assertions or ():
+            rec.write("/hil/assertions", a, t_end)
+        rec.write("/run/summary", {"steps": steps, "exit_code": 0, "stop_reason": f"duration reached ({steps} steps)",
+                                   "link": {"frames_sent": steps, "requests": steps, "replies": steps - len(error_steps),
+                                            "resyncs": 0, "timeouts": len(error_steps), "bytes_dropped": 0}},
+                  t_end)
+    injected["x_m"] = state.x_m
+    return injected
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("run") / "capture.mcap"
+    injected = record_run(path, assertions=[{"name": "segment 1 sand gait", "passed": False,
+                                             "detail": "expected wave, observed tripod"},
+                                            {"name": "exit", "passed": True, "detail": "ok"}])
+    return path, injected
+
+
+def test_capture_opens_with_mcap_and_holds_every_topic(run):
+    path, injected = run
+    assert injected["x_m"] > 0.8, "the body must walk past the sand onto the floor"
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        channels = reader.get_summary().channels.values()
+        counts = {ch.topic: 0 for ch in channels}
+        for _, ch, _ in reader.iter_messages():
+            counts[ch.topic] += 1
+    assert set(counts) == set(TOPICS) | {"/emulator/truth", "/hil/assertions"}
+    assert all(n > 0 for n in counts.values()), counts
+
+
+def test_triage_report(run, tmp_path):
+    path, injected = run
+    out = tmp_path / "report"
+    s = triage(path, out)
+    # Every injected miss is found, with its frame saved; nothing else is a miss.
+    got = [(m["step"], m["frame"], m["classified"], m["truth"]) for m in s["misses"]]
+    assert got == injected["misses"]
+    assert s["classifications"]["with_truth"] == injected["frames"]
+    for m in s["misses"]:
+        data = (out / m["image"]).read_bytes()
+        assert data[:2] == b"\xff\xd8" and m["image"] in (out / "summary.md").read_text()
+    assert len(list((out / "misses").iterdir())) == len(injected["misses"])
+    # Segments follow the course: floor, sand, floor; faults as injected.
+    assert [g["terrain"] for g in s["segments"]] == ["floor", "sand", "floor"]
+    assert [g["expected_gait"] for g in s["segments"]] == ["tripod", "wave", "tripod"]
+    # The camera looks ahead: the stack walks in wave before the body reaches the sand.
+    assert s["segments"][0]["c"] == pytest.approx(0.04) and s["segments"][0]["commanded_gait"] == "wave"
+    assert s["faults"]["link_errors"] == 3 and s["faults"]["by_kind"] == {"LinkTimeout": 3}
+    assert s["faults"]["max_consecutive"] == 2 and s["faults"]["first_error_step"] == 200
+    assert s["lost"]["filled_steps"] == 3 and s["lost"]["complete"] and s["lost"]["lost_bytes"] == 0
+    assert s["steps"] == STEPS and s["topics"]["/mboard/sensors"] == STEPS - 3
+    assert s["verdict"]["passed"] is False
+    assert s["gait"]["cycles"] > 5
+    for name in ("summary.md", "summary.json", "gait.png", "timeline.png"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "gait.png").read_bytes()[:4] == b"\x89PNG"
+    md = (out / "summary.md").read_text()
+    assert "![gait diagram](gait.png)" in md and "![timeline](timeline.png)" in md and "**FAIL**" in md
+    assert json.loads((out / "summary.json").read_text())["misses"] == s["misses"]
+
+
+def test_no_misses_when_the_classifier_is_right_and_none_without_truth(tmp_path):
+    clean = tmp_path / "clean.mcap"
+    record_run(clean, miss_frames=(), error_steps=(), steps=200)
+    s = triage(clean, None)
+    assert s["misses"] == [] and s["classifications"]["with_truth"] == 50
+    assert s["faults"]["link_errors"] == 0 and s["lost"]["filled_steps"] == 0 and s["verdict"] is None
+    blind = tmp_path / "blind.mcap"
+    record_run(blind, truth=False, steps=200)
+    s = triage(blind, None)
+    assert s["misses"] == [] and s["classifications"]["with_truth"] == 0
+    assert all(g["terrain"] == "?" for g in s["segments"])
+
+
+def test_cli_json(run, tmp_path):
+    path, _ = run
+    proc = subprocess.run(
+        [sys.executable, "-m", "hil.cli", "triage", str(path), "--out", str(tmp_path / "r"), "--json"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    assert {"duration_s", "topics", "segments", "misses", "faults", "lost", "verdict"} <= set(s)
+    assert s["duration_s"] == pytest.approx(STEPS * CONTROL_PERIOD_S, abs=0.05)
+
+
+@pytest.mark.parametrize("fraction", [0.05, 0.3, 0.55, 0.8, 0.97])
+def test_cut_capture_still_triages(run, tmp_path, fraction, capsys):
+    path, _ = run
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * fraction)])
+    if fraction < 0.1:  # maybe no sensor reading survives: then one clear error line
+        code = hil_main(["triage", str(cut), "--out", str(tmp_path / "r")])
+        err = capsys.readouterr().err
+        if code:
+            assert err.count("\n") == 1 and "cut off" in err and "bytes unreadable" in err
+            return
+    s = triage(cut, tmp_path / "r" if fraction == 0.55 else None)
+    lost = s["lost"]
+    assert not lost["complete"] and lost["lost_bytes"] > 0 and not lost["has_run_summary"]
+    assert s["steps"] < STEPS and lost["last_step"] == s["steps"] - 1
+    if fraction == 0.55:
+        md = (tmp_path / "r" / "summary.md").read_text()
+        assert "cut off:" in md and f"{lost['lost_bytes']} bytes" in md
+    code = hil_main(["triage", str(cut), "--out", str(tmp_path / "r2")])
+    assert code == 0
+    assert f"cut off, {lost['lost_bytes']} bytes lost" in capsys.readouterr().out
+
+
+def _foreign_mcap(path: Path) -> None:
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("geometry_msgs/Twist", "ros2msg", b"float64 x")
+        cid = w.register_channel("/cmd_vel", "cdr", sid)
+        w.add_message(cid, 0, b"\x00" * 8, 0)
+        w.finish()
+
+
+@pytest.mark.parametrize("kind", ["garbage", "empty", "foreign", "missing"])
+def test_bad_file_is_one_error_line(tmp_path, capsys, kind):
+    path = tmp_path / "x.mcap"
+    if kind == "garbage":
+        path.write_bytes(b"PK\x03\x04 this is a zip, not a capture")
+    elif kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "foreign":
+        _foreign_mcap(path)
+    for cmd in (["triage", str(path), "--out", str(tmp_path / "r")], ["replay", str(path)]):
+        code = hil_main(cmd)
+        err = capsys.readouterr().err
+        assert code == 1 and err.startswith("amos-hil: error: ") and err.count("\n") == 1, err
+        assert {"garbage": "not an MCAP", "empty": "not an MCAP", "foreign": "not an amos capture",
+                "missing": "no capture"}[kind] in err
