@@ -50,6 +50,12 @@ COXA_M, FEMUR_M, TIBIA_M = 0.04, 0.075, 0.115
 FEMUR_STANCE_RAD = math.radians(10.0)
 #: Largest force a leg's servos can put on its foot (N): about stall torque / lever.
 LEG_MAX_FORCE_N = 40.0
+#: Vertical compliance of a leg (servo play and structure): a spring along the leg.
+LEG_STIFFNESS_N_M = 3000.0
+LEG_DAMPING_N_S_M = 40.0
+SPRING_REST_M = 0.1
+#: Half length of the vertical groove the foot slides in.
+GROOVE_M = 0.03
 #: TC joint positions on the torso (body frame, m), in LEG_NAMES order.
 HIP_X_M = np.array([0.12, 0.0, -0.12, 0.12, 0.0, -0.12])
 HIP_Z_M = -TORSO_HEIGHT_M / 2
@@ -143,22 +149,26 @@ class Robot:
         self._x0 = torso.position.x
 
         self._feet: list[pymunk.Body] = []
-        self._pivots: list[pymunk.PivotJoint] = []
+        self._pivots: list[tuple[pymunk.GrooveJoint, pymunk.DampedSpring]] = []
         self._leg_of: dict[pymunk.Shape, int] = {}
         for leg in range(6):
-            foot = pymunk.Body(FOOT_MASS_KG, pymunk.moment_for_circle(FOOT_MASS_KG, 0, FOOT_RADIUS_M))
+            foot = pymunk.Body(FOOT_MASS_KG, float("inf"))  # feet do not roll
             foot.position = torso.local_to_world(tuple(feet[leg]))
             shape = pymunk.Circle(foot, FOOT_RADIUS_M)
             shape.friction = 1.0
             shape.collision_type = FOOT_TYPE
             shape.filter = pymunk.ShapeFilter(group=_ROBOT_GROUP)
-            pivot = pymunk.PivotJoint(torso, foot, tuple(feet[leg]), (0.0, 0.0))
-            pivot.max_force = LEG_MAX_FORCE_N
-            pivot.error_bias = 1e-6
-            pivot.collide_bodies = False
-            self._space.add(foot, shape, pivot)
+            x, z = feet[leg]
+            groove = pymunk.GrooveJoint(torso, foot, (x, z + GROOVE_M), (x, z - GROOVE_M), (0.0, 0.0))
+            groove.max_force = LEG_MAX_FORCE_N
+            groove.error_bias = 1e-6
+            groove.collide_bodies = False
+            spring = pymunk.DampedSpring(torso, foot, (x, z + SPRING_REST_M), (0.0, 0.0), SPRING_REST_M,
+                                         LEG_STIFFNESS_N_M, LEG_DAMPING_N_S_M)
+            spring.collide_bodies = False
+            self._space.add(foot, shape, groove, spring)
             self._feet.append(foot)
-            self._pivots.append(pivot)
+            self._pivots.append((groove, spring))
             self._leg_of[shape] = leg
         self._space.on_collision(FOOT_TYPE, GROUND_TYPE, pre_solve=self._pre_solve, post_solve=self._post_solve)
 
@@ -232,7 +242,11 @@ class Robot:
         torso = self._torso
         velocities_before = []
         for leg, (foot, pivot) in enumerate(zip(self._feet, self._pivots)):
-            pivot.anchor_a = (float(feet[leg, 0]), float(feet[leg, 1]))
+            groove, spring = pivot
+            x, z = float(feet[leg, 0]), float(feet[leg, 1])
+            groove.groove_a = (x, z + GROOVE_M)
+            groove.groove_b = (x, z - GROOVE_M)
+            spring.anchor_a = (x, z + SPRING_REST_M)
             velocities_before.append(foot.velocity)
             self._apply_drag(leg, foot)
         self._contact_impulse[:] = 0.0
