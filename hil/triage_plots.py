@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -43,19 +44,68 @@ def _switch_events(run: RunData) -> list[tuple[float, str]]:
 
 
 def plot_gait(run: RunData, analysis: Any, path: Path) -> Path:
-    """The bench's gait diagram (hil.analysis.plot_gait_diagram) with terrain bands and switches."""
-    from hil.analysis import plot_gait_diagram
+    """Gait diagram: swing bars (foot off the ground) per leg, coloured by their cycle's gait label.
 
+    Top strip: the gait the stack commanded (from c); shading: ground truth
+    terrain under the body; purple lines: gait switches. Cycles and labels
+    are the bench's (hil.analysis), not recomputed here.
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Patch
+
+    from hil.analysis import LEG_NAMES
+
+    contact = np.asarray(analysis.contact, dtype=bool)
+    n = len(contact)
+    p = CONTROL_PERIOD_S
+    t_end = n * p
+    label = np.full(n, "", dtype=object)
+    for c in analysis.cycles:
+        label[c.start : c.stop] = c.gait
+    fig, ax = plt.subplots(figsize=(min(max(10.0, t_end / 2.5), 40.0), 3.8))
+    bands = _terrain_bands(run)
+    for i, (start, terrain) in enumerate(bands):
+        stop = bands[i + 1][0] if i + 1 < len(bands) else t_end
+        ax.axvspan(start, stop, color="0.93" if i % 2 else "0.85", zorder=0)
+        ax.text(start + 0.05, 6.55, terrain, fontsize=8, va="center")
+    for row, leg in enumerate(LEG_NAMES):
+        swing = ~contact[:, row]
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], swing.astype(np.int8), [0]))))
+        for a, b in zip(edges[::2], edges[1::2]):
+            colour = _GAIT_COLOURS.get(label[a], "0.35") if label[a] else "0.35"
+            ax.broken_barh([(a * p, (b - a) * p)], (row - 0.4, 0.8), facecolors=colour)
+    names = _gait_name_of_c(run)
+    if np.isfinite(run.c).any():
+        edges = np.flatnonzero(np.diff(run.c) != 0) + 1
+        for a, b in zip(np.concatenate(([0], edges)), np.concatenate((edges, [n]))):
+            gait = names.get(float(run.c[a]), "")
+            ax.broken_barh([(a * p, (b - a) * p)], (-1.3, 0.5), facecolors=_GAIT_COLOURS.get(gait, "0.6"))
+            ax.text(a * p + 0.05, -1.05, f"{gait or '?'} c={run.c[a]:g}", fontsize=7, va="center", color="w")
+    for t, text in _switch_events(run):
+        ax.axvline(t, color="tab:purple", lw=1)
+    ax.set_yticks([-1.05, *range(6)], ["commanded", *LEG_NAMES])
+    ax.set_ylim(6.9, -1.5)
+    ax.set_xlim(0, t_end)
+    ax.set_xlabel("time (s)")
+    handles = [Patch(color=c, label=g) for g, c in _GAIT_COLOURS.items()] + [Patch(color="0.35", label="no cycle")]
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, title="swing bars",
+              title_fontsize=7)
     name = run.metadata.get("scenario", "") or run.capture.path.stem
-    return plot_gait_diagram(
-        analysis.contact,
-        path,
-        period_s=CONTROL_PERIOD_S,
-        title=f"{name}: gait diagram ({analysis.gait}, {len(analysis.cycles)} cycles)",
-        segments=_terrain_bands(run),
-        cycles=analysis.cycles,
-        events=_switch_events(run),
-    )
+    ax.set_title(f"{name}: gait diagram (bars: foot off the ground), {analysis.gait} over "
+                 f"{len(analysis.cycles)} cycles {dict(Counter(analysis.labels))}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _gait_name_of_c(run: RunData) -> dict[float, str]:
+    names: dict[float, str] = {}
+    for d in run.decisions:
+        c, gait = d.message.get("c"), d.message.get("gait")
+        if isinstance(c, (int, float)) and isinstance(gait, str):
+            names[float(c)] = gait
+    return names
 
 
 def _class_series(values: list[str | None], order: list[str]) -> np.ndarray:
@@ -101,11 +151,7 @@ def plot_timeline(run: RunData, miss_list: list[dict[str, Any]], path: Path) -> 
     ax_t.set_title(f"{title}: terrain, selected c and current")
 
     ax_c.step(t, run.c, where="post", color="tab:purple")
-    names = {}
-    for d in run.decisions:
-        c, gait = d.message.get("c"), d.message.get("gait")
-        if isinstance(c, (int, float)) and isinstance(gait, str):
-            names[float(c)] = gait
+    names = _gait_name_of_c(run)
     for c, gait in names.items():
         ax_c.axhline(c, color=_GAIT_COLOURS.get(gait, "0.5"), lw=0.8, ls=":")
         ax_c.text(t[-1] if len(t) else 0, c, f" {gait}", fontsize=7, va="center",
