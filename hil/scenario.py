@@ -19,7 +19,7 @@ A scenario is TOML::
     [[segment]]                      # in walking order; the emulator's course
     terrain = "sand"
     length_m = 2.0
-    gait = "wave"                    # expected once settled (optional)
+    gait = "wave"                    # expected once settled (optional; "unknown": no gait)
     energy_J_per_m = [0.0, 400.0]    # bounds on the measured energy per metre (optional)
 
     [faults]                         # optional; the emulator's [faults] keys
@@ -33,6 +33,8 @@ A scenario is TOML::
     min_distance_m = 0.5             # optional: the robot must walk at least this far
     loop_period_ms = [35.0, 40.0]    # optional (real time): bounds on the median loop period
     loop_jitter_p99_ms = 10.0        # optional (real time): p99 of |period − median|
+    link_failures = [1, 50]          # optional: bounds on the stack's failed exchanges
+    stuck_legs = ["R1"]              # optional: exactly these legs stop stepping after a fault
 
 ``load_scenario(path)`` validates everything and raises ``ScenarioError``
 naming the offending key.
@@ -46,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from hil.analysis import GAITS
+from hil.analysis import GAITS, UNKNOWN
 from hil.errors import HilError
 
 #: The terrain classes a segment may name, with their terrain group.
@@ -60,8 +62,11 @@ TERRAIN_GROUPS: Mapping[str, str] = {
     "grass": "vegetated",
 }
 MODES = ("lockstep", "realtime")
-#: Outcomes a scenario may expect (the stack's exit reasons in its run summary).
-EXITS = ("ok", "link-lost", "stuck-servo", "sensor-timeout", "corrupt-link")
+#: Outcomes a scenario may expect, from the stack's run summary: "ok" (duration
+#: reached, exit 0), "link-lost" (safety stop on a closed port, exit 2),
+#: "link-failures" (safety stop after consecutive failed exchanges, exit 2),
+#: "interrupted" (130), "error" (anything else).
+EXITS = ("ok", "link-lost", "link-failures", "interrupted", "error")
 _FAULT_KEYS = {"corrupt_rate", "drop_rate", "late_rate", "late_ms", "stuck_servo", "disconnect_at"}
 _TOP_KEYS = {
     "name", "description", "duration_s", "mode", "seed", "frame_every", "gaits", "start_c",
@@ -71,8 +76,9 @@ _SEGMENT_KEYS = {"terrain", "length_m", "gait", "energy_J_per_m"}
 _CAMERA_KEYS = {"images", "image_range"}
 _EXPECT_KEYS = {
     "exit", "max_transition_cycles", "switches", "min_cycles", "min_distance_m",
-    "loop_period_ms", "loop_jitter_p99_ms",
+    "loop_period_ms", "loop_jitter_p99_ms", "link_failures", "stuck_legs",
 }
+_LEGS = ("R0", "R1", "R2", "L0", "L1", "L2")
 
 
 class ScenarioError(HilError):
@@ -112,6 +118,8 @@ class Expect:
     min_distance_m: float | None = None
     loop_period_ms: tuple[float, float] | None = None
     loop_jitter_p99_ms: float | None = None
+    link_failures: tuple[float, float] | None = None
+    stuck_legs: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -222,7 +230,7 @@ def _segment(r: _Reader, table: Any, i: int) -> Segment:
     return Segment(
         terrain=r.string(t["terrain"], f"{key}.terrain", terrains),
         length_m=r.number(t["length_m"], f"{key}.length_m", positive=True),
-        gait=r.string(t["gait"], f"{key}.gait", GAITS) if "gait" in t else None,
+        gait=r.string(t["gait"], f"{key}.gait", (*GAITS, UNKNOWN)) if "gait" in t else None,
         energy_J_per_m=r.bounds(t["energy_J_per_m"], f"{key}.energy_J_per_m")
         if "energy_J_per_m" in t
         else None,
@@ -265,6 +273,13 @@ def _expect(r: _Reader, table: Any) -> Expect:
         kw["loop_period_ms"] = r.bounds(t["loop_period_ms"], "expect.loop_period_ms")
     if "loop_jitter_p99_ms" in t:
         kw["loop_jitter_p99_ms"] = r.number(t["loop_jitter_p99_ms"], "expect.loop_jitter_p99_ms", low=0.0)
+    if "link_failures" in t:
+        kw["link_failures"] = r.bounds(t["link_failures"], "expect.link_failures")
+    if "stuck_legs" in t:
+        legs = t["stuck_legs"]
+        if not isinstance(legs, list) or not all(isinstance(x, str) and x in _LEGS for x in legs):
+            raise r.fail("expect.stuck_legs", f"must be a list of leg names ({', '.join(_LEGS)}), got {legs!r}")
+        kw["stuck_legs"] = tuple(sorted(set(legs)))
     return Expect(**kw)
 
 
