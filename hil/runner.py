@@ -381,7 +381,9 @@ def run_scenario(
         "transitions": [t.to_dict() for t in evaluation.transitions],
     }
     capture = merge_capture(stack_capture, run_dir / "capture.mcap", truth, result_stub,
-                            {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower()})
+                            {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower(),
+                             # the scenario's text, so that `amos-hil replay` can check the capture alone
+                             "scenario_toml": scenario.path.read_text(encoding="utf-8") if scenario.path else ""})
     stack_mcap.unlink()
     segments = [(s.start_s, s.terrain) for s in evaluation.segments if s.start_s is not None]
     events = [(t.at_s, f"→{t.to_gait}") for t in evaluation.transitions]
