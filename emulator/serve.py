@@ -23,8 +23,10 @@ Time: in lockstep each well-formed motor frame advances the physics by one
 control period (0.0372 s); in realtime the physics steps every 0.0372 s of
 wall time with the last commanded angles. A sensor request is answered with
 the state after the last step. With wire time (default) each byte costs
-10/57600 s on the line in each direction: a frame takes effect, and a reply
-is complete, no earlier than a real 57600 baud 8N1 line would allow.
+10/57600 s on the line in each direction, bytes queue behind each other, and
+a reply is complete no earlier than a real 57600 baud 8N1 line would allow
+(in realtime mode a frame also takes effect only once it has arrived; in
+lockstep the physics runs while the frame is still "on the wire").
 """
 
 from __future__ import annotations
@@ -206,7 +208,8 @@ class BoardServer:
         for event in self.protocol.receive_data(data):
             arrival = start + (event.end - first) * self.byte_s
             if isinstance(event, MotorFrame):
-                _sleep_until(arrival)
+                if not self.lockstep:  # in lockstep only the replies' timing shows
+                    _sleep_until(arrival)
                 self._on_frame(event)
             elif isinstance(event, SensorRequest):
                 self._on_request(arrival)
@@ -248,7 +251,8 @@ class BoardServer:
         self.steps += 1
         state = self.robot.state
         if self.truth is not None:
-            self.truth.write(truth_record(self.steps, state, self.command_deg, self.frames, self.stuck))
+            self.truth.write(truth_record(self.steps, state, self.command_deg, self.frames,
+                                          self.garbage_bytes, self.stuck))
         self._view = self._camera_view()
         if self.faults.disconnect_due(state.t_s):
             self.link.close()

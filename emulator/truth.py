@@ -17,6 +17,7 @@ LEG_NAMES order R0 R1 R2 L0 L1 L2; lists of 19 in MOTOR_NAMES order):
 - command_deg (19): the angles of the last motor frame received (the
   standing pose until the first frame);
 - frames (int): well-formed motor frames received so far;
+- garbage_bytes (int): received bytes that started no well-formed message;
 - stuck (list of str): servos stuck by fault injection so far.
 """
 
@@ -36,7 +37,7 @@ def _floats(values: np.ndarray) -> list[float]:
 
 
 def truth_record(step: int, state: Any, command_deg: np.ndarray, frames: int,
-                 stuck: list[str]) -> dict[str, Any]:
+                 garbage_bytes: int, stuck: list[str]) -> dict[str, Any]:
     """One truth line's object from a body state (emulator.body.BodyState)."""
     return {
         "step": step,
@@ -54,6 +55,7 @@ def truth_record(step: int, state: Any, command_deg: np.ndarray, frames: int,
         "joint_deg": _floats(state.joint_deg),
         "command_deg": _floats(command_deg),
         "frames": frames,
+        "garbage_bytes": garbage_bytes,
         "stuck": list(stuck),
     }
 

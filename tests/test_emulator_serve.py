@@ -208,6 +208,7 @@ def test_garbage_and_junk_do_not_derail_the_board(emulator):
     assert len(reply) == 33 and reply[-1] == 0
     assert emu.exchange(frame_for(STAND_DEG))[-1] == 0
     assert len(emu.truth()) == before + 2
+    assert emu.truth()[-1]["garbage_bytes"] > 1000
     assert emu.proc.poll() is None
 
 
