@@ -2,7 +2,7 @@
 
 Frames: the first images of every class in ../shared/data/terrain (224x224,
 resized to 640x360), or scikit-image's photos when that folder is absent.
-Each method runs ``--repeat`` times per frame and keeps its fastest run; the
+The methods take turns, ``--repeat`` runs each per frame, and keep their fastest; the
 table gives the median over frames of ms per frame and of keypoints, per
 class and overall, plus keypoint counts against the Hessian threshold.
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import platform
 import statistics
 import time
@@ -50,16 +51,23 @@ def load_frames(per_class: int) -> tuple[str, list[tuple[str, np.ndarray]]]:
     return f"scikit-image photos resized to {SIZE[0]}x{SIZE[1]} ({TERRAIN} absent)", frames
 
 
-def run(method, frames, repeat: int) -> list[tuple[float, int]]:
-    """Per frame: (fastest ms of ``repeat`` runs, keypoints)."""
-    out = []
+def run(methods: dict, frames, repeat: int) -> dict[str, list[tuple[float, int]]]:
+    """Per method and frame: (fastest ms of ``repeat`` runs, keypoints).
+
+    The methods take turns on each frame, so a change in the machine's load
+    hits all of them alike.
+    """
+    out: dict[str, list[tuple[float, int]]] = {name: [] for name in methods}
     for _, frame in frames:
-        best, count = float("inf"), 0
+        best = {name: float("inf") for name in methods}
+        count = {}
         for _ in range(repeat):
-            t0 = time.perf_counter()
-            count = method(frame)
-            best = min(best, (time.perf_counter() - t0) * 1e3)
-        out.append((best, count))
+            for name, method in methods.items():
+                t0 = time.perf_counter()
+                count[name] = method(frame)
+                best[name] = min(best[name], (time.perf_counter() - t0) * 1e3)
+        for name in methods:
+            out[name].append((best[name], count[name]))
     return out
 
 
@@ -100,7 +108,9 @@ def main() -> int:
     }
     for method in methods.values():  # warm-up
         method(frames[0][1])
-    results = {name: run(method, frames, args.repeat) for name, method in methods.items()}
+    load_before = os.getloadavg()[0]
+    results = run(methods, frames, args.repeat)
+    load_after = os.getloadavg()[0]
     overall = {name: summarise(rows) for name, rows in results.items()}
     classes = sorted({c for c, _ in frames})
     per_class = {
@@ -117,6 +127,7 @@ def main() -> int:
         "frames": len(frames),
         "repeat": args.repeat,
         "machine": f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, OpenCV {cv2.__version__}, numpy {np.__version__}",
+        "load_average": [load_before, load_after],
         "overall": overall,
         "per_class": per_class,
         "sweep_median_keypoints": sweep,
@@ -141,9 +152,11 @@ def markdown(report: dict, command: str) -> str:
         "# SURF vs SIFT speed (amos.vision.surf)",
         "",
         f"Date: {report['date']}. Command: `.venv/bin/python {command}`.",
-        f"Machine: {report['machine']}; `cv2.setNumThreads(1)`, one process (the 2 cores are shared, so times are noisy).",
-        f"Frames: {report['frames']} grey frames from {report['source']}; each method ran {report['repeat']}x per frame,",
-        "the fastest run counts; medians are over frames. Grey conversion and file reading are not timed.",
+        f"Machine: {report['machine']}; `cv2.setNumThreads(1)`, one process. The 2 cores are shared with other work",
+        f"(1-min load average {report['load_average'][0]:.1f} before, {report['load_average'][1]:.1f} after), so absolute times are noisy;",
+        "the ratios between methods are what to read.",
+        f"Frames: {report['frames']} grey frames from {report['source']}; the methods took turns, {report['repeat']} runs",
+        "each per frame, and the fastest run counts; medians are over frames. Grey conversion and file reading are not timed.",
         "",
         "## Overall",
         "",
