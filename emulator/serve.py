@@ -176,18 +176,15 @@ class BoardServer:
         next_step = time.monotonic() + period
         try:
             while True:
-                realtime = not self.lockstep and not self.disconnected
-                timeout = max(0.0, next_step - time.monotonic()) if realtime else None
+                clocked = not self.lockstep and not self.disconnected
+                timeout = max(0.0, next_step - time.monotonic()) if clocked else None
                 for key, _ in sel.select(timeout):
                     if key.data == "stop":
                         return
                     data = self.link.read()
                     if data:
                         self._on_bytes(data, time.monotonic())
-                    if self.disconnected:
-                        sel.unregister(self.link.master)
-                        break
-                if not self.lockstep and not self.disconnected:
+                if clocked:
                     now = time.monotonic()
                     if now - next_step > MAX_CATCH_UP_STEPS * period:
                         log.warning("realtime: %.0f ms behind, skipping ahead", (now - next_step) * 1e3)
@@ -195,8 +192,8 @@ class BoardServer:
                     while now >= next_step and not self.disconnected:
                         self._step()
                         next_step += period
-                    if self.disconnected:
-                        sel.unregister(self.link.master)
+                if self.disconnected and self.link.master in sel.get_map():
+                    sel.unregister(self.link.master)
         finally:
             sel.close()
 
@@ -250,10 +247,10 @@ class BoardServer:
         self.robot.step(self.period_s)
         self.steps += 1
         state = self.robot.state
-        if self.truth is not None:
-            self.truth.write(truth_record(self.steps, state, self.command_deg, self.frames,
-                                          self.garbage_bytes, self.stuck))
         self._view = self._camera_view()
+        if self.truth is not None:
+            self.truth.write(truth_record(self.steps, state, self._view.terrain, self.command_deg,
+                                          self.frames, self.garbage_bytes, self.stuck))
         if self.faults.disconnect_due(state.t_s):
             self.link.close()
             self.disconnected = True

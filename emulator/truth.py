@@ -12,6 +12,8 @@ LEG_NAMES order R0 R1 R2 L0 L1 L2; lists of 19 in MOTOR_NAMES order):
 - foot_force_N (6): contact force on each foot, averaged over the step;
 - foot_on_ground (6, bool): foot touching the ground for most of the step;
 - terrain, group: terrain class and group under the body;
+- camera_terrain: terrain class under the camera's point (CAMERA_AHEAD_M
+  ahead of the body), the class the camera's picture shows;
 - current_A, energy_J: supply current now, energy drawn since the start;
 - joint_deg (19): the servos' actual angles;
 - command_deg (19): the angles of the last motor frame received (the
@@ -36,7 +38,7 @@ def _floats(values: np.ndarray) -> list[float]:
     return [round(float(v), 6) for v in values]
 
 
-def truth_record(step: int, state: Any, command_deg: np.ndarray, frames: int,
+def truth_record(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray, frames: int,
                  garbage_bytes: int, stuck: list[str]) -> dict[str, Any]:
     """One truth line's object from a body state (emulator.body.BodyState)."""
     return {
@@ -50,6 +52,7 @@ def truth_record(step: int, state: Any, command_deg: np.ndarray, frames: int,
         "foot_on_ground": [bool(v) for v in state.foot_on_ground],
         "terrain": state.terrain,
         "group": state.group,
+        "camera_terrain": camera_terrain,
         "current_A": round(float(state.current_A), 6),
         "energy_J": round(float(state.energy_J), 6),
         "joint_deg": _floats(state.joint_deg),

@@ -250,6 +250,7 @@ def test_camera_snapshot_is_the_current_state(emulator):
     with urllib.request.urlopen(emu.lines["snapshot"], timeout=5) as resp:
         got = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
     last = emu.truth()[-1]
+    assert last["camera_terrain"] == "grass"
     view = CameraView(5, last["x_m"] + CAMERA_AHEAD_M, last["speed_m_s"], "grass")
     want = CameraRenderer(TextureImages(seed=0)).render(view)
     assert got.shape == (360, 640, 3)
