@@ -239,18 +239,24 @@ def test_lockstep_is_deterministic(tmp_path, emulator):
 # ---------------------------------------------------------------- camera
 
 
-def test_camera_snapshot_is_the_current_state(emulator):
+def _snapshot(url: str) -> np.ndarray:
     import urllib.request
 
+    with urllib.request.urlopen(url, timeout=5) as resp:
+        return cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
+
+
+def test_camera_snapshot_is_the_current_state(tmp_path, emulator):
     from emulator.camera import CAMERA_AHEAD_M, CameraRenderer, CameraView, TextureImages
 
-    emu = emulator("--camera-port", "0", "--terrain", "grass")
+    course = tmp_path / "course.toml"  # the camera looks past the floor onto the grass
+    course.write_text("[[segment]]\nterrain='floor'\nlength_m=0.2\n[[segment]]\nterrain='grass'\nlength_m=5\n")
+    emu = emulator("--camera-port", "0", "--course", str(course))
     for _ in range(5):
         emu.exchange(frame_for(STAND_DEG))
-    with urllib.request.urlopen(emu.lines["snapshot"], timeout=5) as resp:
-        got = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
+    got = _snapshot(emu.lines["snapshot"])
     last = emu.truth()[-1]
-    assert last["camera_terrain"] == "grass"
+    assert last["terrain"] == "floor" and last["camera_terrain"] == "grass"
     view = CameraView(5, last["x_m"] + CAMERA_AHEAD_M, last["speed_m_s"], "grass")
     want = CameraRenderer(TextureImages(seed=0)).render(view)
     assert got.shape == (360, 640, 3)
@@ -263,6 +269,19 @@ def test_camera_snapshot_is_the_current_state(emulator):
         assert ok and frame.shape == (360, 640, 3)
     finally:
         cap.release()
+
+
+def test_camera_shows_the_held_out_slice_of_an_image_folder(terrain_dir, emulator):
+    from emulator.camera import CAMERA_AHEAD_M, CameraRenderer, CameraView, FolderImages
+
+    emu = emulator("--camera-port", "0", "--terrain", "gravel", "--images", str(terrain_dir),
+                   "--image-range", "0.8:1.0")
+    got = _snapshot(emu.lines["snapshot"])
+    view = CameraView(0, CAMERA_AHEAD_M, 0.0, "gravel")
+    shown = CameraRenderer(FolderImages(terrain_dir, (0.8, 1.0))).render(view)
+    unseen = CameraRenderer(FolderImages(terrain_dir, (0.0, 0.8))).render(view)
+    assert np.abs(got.astype(int) - shown).mean() < 4
+    assert np.abs(got.astype(int) - unseen).mean() > 10
 
 
 # ---------------------------------------------------------------- faults
