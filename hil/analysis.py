@@ -130,6 +130,8 @@ class GaitRule:
     min_run: int = 2
     #: A lift-off this close (cycles) to a cycle boundary may fall in either cycle.
     boundary: float = 0.15
+    #: Swings shorter than this fraction of a leg's long swings are unloading, not steps.
+    min_swing_fraction: float = 0.5
     band_step: float = 0.1
 
     @cached_property
@@ -252,10 +254,27 @@ def debounce(contact: np.ndarray, min_run: int) -> np.ndarray:
     return out
 
 
-def lift_offs(contact: np.ndarray) -> list[np.ndarray]:
-    """Per leg, the steps at which the foot leaves the ground (on at t−1, off at t)."""
+def lift_offs(contact: np.ndarray, min_swing_fraction: float = 0.0) -> list[np.ndarray]:
+    """Per leg, the steps at which the foot leaves the ground (on at t−1, off at t).
+
+    With min_swing_fraction > 0 only steps count: swings at least that fraction
+    of the longer of the leg's neighbouring swings (the one before, the one after);
+    shorter ones are a foot unloading, not a step.
+    """
     c = np.asarray(contact, dtype=bool)
-    return [np.flatnonzero(c[:-1, j] & ~c[1:, j]) + 1 for j in range(c.shape[1])]
+    out = []
+    for j in range(c.shape[1]):
+        col = c[:, j]
+        lifts = np.flatnonzero(col[:-1] & ~col[1:]) + 1
+        if min_swing_fraction > 0 and lifts.size:
+            downs = np.flatnonzero(~col[:-1] & col[1:]) + 1
+            ends = np.array([downs[downs > a][0] if (downs > a).any() else len(col) for a in lifts])
+            length = ends - lifts
+            pad = np.concatenate([[0], length, [0]])
+            local = np.maximum(pad[:-2], pad[2:])
+            lifts = lifts[length >= min_swing_fraction * local]
+        out.append(lifts)
+    return out
 
 
 def _swing_sets(contact: np.ndarray) -> tuple[frozenset[str], ...]:
@@ -290,7 +309,7 @@ def analyze(foot: np.ndarray, rule: GaitRule | None = None, *, threshold: float 
     """Analyse foot contacts: foot float or bool (T, 6), LEG order, 1/True = on the ground."""
     rule = rule or GaitRule()
     contact = debounce(contacts_from_feet(np.asarray(foot, dtype=np.float64), threshold), rule.min_run)
-    lifts = lift_offs(contact)
+    lifts = lift_offs(contact, rule.min_swing_fraction)
     ref = lifts[_REF]
     cycles = []
     for start, stop in zip(ref[:-1], ref[1:]):
