@@ -373,8 +373,16 @@ def test_bad_parameters_raise_surf_error(kwargs):
 
 @pytest.mark.parametrize(
     "keypoints",
-    [np.zeros((3, 4), np.float32), np.zeros(5, np.float32), np.array([[1.0, 1.0, 0.0, 0.0, 1.0]]), np.array([[np.nan, 1, 2, 0, 1]])],
-    ids=["four-columns", "one-dimensional", "zero-scale", "nan"],
+    [
+        np.zeros((3, 4), np.float32),
+        np.zeros(5, np.float32),
+        np.array([[1.0, 1.0, 0.0, 0.0, 1.0]]),
+        np.array([[np.nan, 1, 2, 0, 1]]),
+        np.array([[600.0, 10, 2, 0, 1]]),
+        np.array([[10.0, -3, 2, 0, 1]]),
+        np.array([[10.0, 10, 1e6, 0, 1]]),
+    ],
+    ids=["four-columns", "one-dimensional", "zero-scale", "nan", "right-of-image", "above-image", "huge-scale"],
 )
 def test_bad_keypoints_raise_surf_error(keypoints):
     with pytest.raises(SurfError):

@@ -51,7 +51,7 @@ _ORI_BINS = 72  # angles binned at 5 degrees ...
 _ORI_WINDOW = 12  # ... and summed over a pi/3 sliding window (12 bins)
 _DESC_SIGMA = 3.3  # descriptor Gaussian weight, in units of s
 _DESC_REACH = 15.0  # a descriptor reaches 10*sqrt(2)*s + s/2 < 15s from its keypoint
-_CHUNK = 512  # keypoints per batch in the descriptor, to bound temporaries
+_CHUNK = 512  # keypoints per batch in orientation and descriptor, to keep temporaries in cache
 
 
 class SurfError(VisionError):
@@ -158,7 +158,7 @@ def hessian_response(image: np.ndarray, size: int, step: int = 1) -> np.ndarray:
 
 def _octave_maxima(layers: np.ndarray, sizes: list[int], step: int, shape: tuple[int, int], threshold: float) -> np.ndarray:
     """Refined 3x3x3 maxima of one octave's response stack (L, ny, nx): float32 (K, 4) x, y, size, response."""
-    n_layers, ny, nx = layers.shape
+    n_layers = len(layers)
     kernel = np.ones((3, 3), np.uint8)
     spatial = np.stack([cv2.dilate(layer, kernel) for layer in layers])
     found = []
@@ -313,7 +313,9 @@ class Surf:
     """SURF detector and descriptor.
 
     ``hessian_threshold``: minimum box-filter Hessian determinant (0..255
-    intensities, OpenCV units); ``n_octaves`` octaves of ``n_scales`` filter
+    intensities, each response divided by the filter area, as OpenCV's
+    SURF; 15 suits the robot's blurry 640x360 terrain frames, OpenCV's usual
+    100..400 suit sharp photos); ``n_octaves`` octaves of ``n_scales`` filter
     sizes each (extrema are sought in the inner ``n_scales - 2``);
     ``upright``: U-SURF, orientation 0; ``max_keypoints``: keep only the
     strongest N (None: all).
@@ -358,7 +360,7 @@ class Surf:
         The orientation column is used as given, or ignored (0) when ``upright``.
         """
         gray = to_gray_uint8(image)
-        kps = self._check_keypoints(keypoints)
+        kps = self._check_keypoints(keypoints, gray.shape)
         if len(kps) == 0:
             return np.zeros((0, DESCRIPTOR_SIZE), np.float32)
         integral, margin = _padded_integral(gray, float(kps[:, 2].max()))
@@ -406,11 +408,19 @@ class Surf:
         return kps, padded
 
     @staticmethod
-    def _check_keypoints(keypoints: np.ndarray) -> np.ndarray:
+    def _check_keypoints(keypoints: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
         kps = np.asarray(keypoints)
         if kps.ndim != 2 or kps.shape[1] != len(KEYPOINT_COLUMNS):
             raise SurfError(f"keypoints must be an (N, 5) array {KEYPOINT_COLUMNS}, got shape {kps.shape}")
         kps = kps.astype(np.float32, copy=False)
-        if len(kps) and (not np.isfinite(kps[:, :4]).all() or (kps[:, 2] <= 0).any()):
-            raise SurfError("keypoints need finite x, y, orientation and a positive scale")
+        if not len(kps):
+            return kps
+        if not np.isfinite(kps[:, :4]).all():
+            raise SurfError("keypoints need finite x, y, scale and orientation")
+        height, width = shape
+        x, y, scale = kps[:, 0], kps[:, 1], kps[:, 2]
+        if (x < -0.5).any() or (x > width - 0.5).any() or (y < -0.5).any() or (y > height - 0.5).any():
+            raise SurfError(f"keypoints must lie inside the {width}x{height} image")
+        if (scale <= 0).any() or (scale > max(height, width)).any():
+            raise SurfError(f"keypoint scales must be positive and at most the image size {max(height, width)}")
         return kps
