@@ -1,121 +1,125 @@
 """`amos-hil replay FILE.mcap`: the bench's verdict on a recorded run, without hardware or emulator.
 
-The scenario comes from the capture itself (its TOML text in the "amos"
-metadata record, key ``scenario_toml``, as ``amos-hil run`` stores it) or from
-``--scenario FILE``. The observation is rebuilt from the capture
-(``observation_from_run``) and checked by the bench's own ``hil.assertions.evaluate``,
-so a replay gives the live run's verdict. Exit 0 on pass, 1 on fail.
+The scenario comes from the capture (its TOML text in the "amos" metadata
+record, key ``scenario_toml``, which ``amos-hil run`` stores), else from
+``--scenario FILE``, else from the packaged ``hil/scenarios/<hil_scenario>.toml``.
+The observation is rebuilt with the runner's own ``observation_from`` from
+the capture's stack topics, /emulator/truth and /run/summary, and checked by
+``hil.assertions.evaluate``: a replay gives the live run's verdict. Output is
+``amos-hil run``'s table or JSON (plus ``"replay": true``); exit 0 on pass,
+1 on fail.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
+import time
 import tomllib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from amos.capture import METADATA_NAME
+from hil.triage_data import PACKAGED_SCENARIOS, TRUTH_TOPIC, TriageError, open_capture
 
-from hil.triage_data import RunData, TriageError, load_run
 
-
-def scenario_of(run: RunData, override: Path | None = None) -> Any:
-    """The run's Scenario: from ``override`` if given, else from the capture's metadata."""
+def scenario_of(capture: Any, override: Path | None = None) -> Any:
+    """The run's Scenario: ``override``, else the stored TOML, else the packaged file of its name."""
     from hil.scenario import load_scenario, parse_scenario
 
     if override is not None:
         return load_scenario(override)
-    text = run.scenario_text()
-    if text is None:
-        raise TriageError(
-            f"{run.capture.path} holds no scenario (metadata 'scenario_toml'); "
-            "pass the scenario file with --scenario FILE"
-        )
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise TriageError(f"{run.capture.path}: the stored scenario is not valid TOML: {exc}") from None
-    return parse_scenario(doc, f"{run.capture.path} (stored scenario)")
-
-
-def observation_from_run(run: RunData) -> Any:
-    """The hil.assertions.Observation of a recorded run (truth x when the capture has it)."""
-    from hil.assertions import Observation
-
-    decisions = []
-    for d in run.decisions:
-        m = d.message
-        if isinstance(m.get("step"), int) and isinstance(m.get("gait"), str) and isinstance(m.get("c"), (int, float)):
-            decisions.append((m["step"] - run.step0, m["gait"], float(m["c"])))
-    current = np.nan_to_num(run.current_A, nan=0.0)
-    x_m = None
-    if run.has_truth:
-        x_m = np.array([float(t["x_m"]) if t and "x_m" in t else math.nan for t in run.truth])
-        first = np.flatnonzero(np.isfinite(x_m))
-        x_m[: first[0]] = x_m[first[0]] if first.size else 0.0
-    return Observation(
-        foot=run.foot,
-        current_A=current,
-        decisions=tuple(decisions),
-        summary=dict(run.summary or {}),
-        x_m=x_m,
+    meta = capture.metadata.get(METADATA_NAME, {})
+    text = meta.get("scenario_toml")
+    if text:
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise TriageError(f"{capture.path}: the stored scenario is not valid TOML: {exc}") from None
+        return parse_scenario(doc, f"{capture.path} (stored scenario)")
+    name = meta.get("hil_scenario")
+    packaged = PACKAGED_SCENARIOS / f"{name}.toml"
+    if name and packaged.is_file():
+        return load_scenario(packaged)
+    raise TriageError(
+        f"{capture.path} holds no scenario (metadata 'scenario_toml') and none is packaged for "
+        f"{name!r}; pass the scenario file with --scenario FILE"
     )
 
 
-def replay(path: str | Path, scenario: Path | None = None) -> Any:
-    """Re-evaluate a capture: (Scenario, Evaluation, RunData)."""
-    from hil.assertions import evaluate
+def observation_of(capture: Any) -> tuple[Any, dict[str, Any]]:
+    """(hil.assertions.Observation, run summary) rebuilt from a capture as the runner builds them."""
+    from hil.runner import observation_from
 
-    run = load_run(path)
-    sc = scenario_of(run, scenario)
-    return sc, evaluate(sc, observation_from_run(run)), run
+    summaries = capture.topic("/run/summary")
+    summary = dict(summaries[-1].message) if summaries else {}
+    truth = [m.message for m in capture.topic(TRUTH_TOPIC)]
+    try:
+        return observation_from(capture, truth, summary), summary
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise TriageError(f"{capture.path}: a sensor, decision or truth message lacks a field or has "
+                          f"a wrong type ({type(exc).__name__}: {exc})") from None
+
+
+def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None = None) -> tuple[Any, dict]:
+    """Re-evaluate a capture: (hil.runner.BenchResult with run_dir the capture's folder, lost).
+
+    lost: complete, lost_bytes, lost_messages of the capture.
+
+    diagram: where to draw the gait diagram (None: the run's own gait.png if it
+    is next to the capture, else none is drawn).
+    """
+    from hil.assertions import evaluate
+    from hil.runner import BenchResult
+
+    t0 = time.perf_counter()
+    capture = open_capture(path)
+    sc = scenario_of(capture, scenario)
+    obs, summary = observation_of(capture)
+    if len(obs.foot) == 0:
+        raise TriageError(f"{capture.path}: no control steps recorded, nothing to check")
+    evaluation = evaluate(sc, obs)
+    if diagram is not None:
+        from hil.analysis import plot_gait_diagram
+
+        plot_gait_diagram(
+            evaluation.analysis.contact, diagram, title=f"{sc.name} (replay): {sc.description}",
+            segments=[(s.start_s, s.terrain) for s in evaluation.segments if s.start_s is not None],
+            cycles=evaluation.analysis.cycles,
+            events=[(t.at_s, f"→{t.to_gait}") for t in evaluation.transitions],
+        )
+    else:
+        diagram = capture.path.parent / "gait.png"
+    lost = {"complete": capture.complete, "lost_bytes": capture.lost_bytes, "lost_messages": capture.lost_messages}
+    return BenchResult(sc, evaluation, summary, capture.path.parent, capture.path, diagram,
+                       time.perf_counter() - t0), lost
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("replay", help="re-run the gait analysis and assertions on a capture",
                               description=__doc__.splitlines()[0])
-    p.add_argument("capture", type=Path, help="MCAP capture of a run")
+    p.add_argument("capture", type=Path, help="MCAP capture of a run (e.g. runs/<scenario>-<ts>/capture.mcap)")
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario file to check against (default: the one stored in the capture)")
+    p.add_argument("--diagram", type=Path, default=None, help="also draw the gait diagram to this PNG")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
-    sc, ev, run = replay(args.capture, args.scenario)
-    result = _result(sc, ev, run)
+    from hil.runner import format_table
+
+    result, lost = replay(args.capture, args.scenario, args.diagram)
     if args.json:
-        json.dump(result, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print(json.dumps(result.to_dict() | {"replay": True, "lost": lost}, indent=2))
     else:
-        print(_table(result))
-    return 0 if ev.passed else 1
+        print(format_table(result))
+        if not lost["complete"]:
+            print(f"capture cut off: {lost['lost_bytes']} bytes lost"
+                  + (f" (at least {lost['lost_messages']} messages)" if lost["lost_messages"] else ""))
+    if not result.passed:
+        for c in result.evaluation.failures:
+            print(f"amos-hil: {result.scenario.name} failed: {c.name}: {c.detail}", file=sys.stderr)
+    return 0 if result.passed else 1
 
-
-def _result(sc: Any, ev: Any, run: RunData) -> dict[str, Any]:
-    cap = run.capture
-    return {
-        "scenario": sc.name,
-        "capture": str(cap.path),
-        "replay": True,
-        "passed": ev.passed,
-        "outcome": ev.outcome,
-        "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in ev.checks],
-        "segments": [s.to_dict() for s in ev.segments],
-        "transitions": [t.to_dict() for t in ev.transitions],
-        "gait": ev.analysis.to_dict(),
-        "lost": {"complete": cap.complete, "lost_bytes": cap.lost_bytes, "lost_messages": cap.lost_messages},
-    }
-
-
-def _table(r: dict[str, Any]) -> str:
-    lines = [f"scenario {r['scenario']} (replay of {r['capture']}): {'PASS' if r['passed'] else 'FAIL'}"]
-    if not r["lost"]["complete"]:
-        lines.append(f"capture cut off: {r['lost']['lost_bytes']} bytes lost")
-    width = max((len(c["name"]) for c in r["checks"]), default=10)
-    for c in r["checks"]:
-        lines.append(f"  {'ok  ' if c['passed'] else 'FAIL'}  {c['name']:<{width}}  {c['detail']}")
-    return "\n".join(lines)

@@ -255,7 +255,12 @@ def verdict(run: RunData) -> dict[str, Any] | None:
     """The bench's verdict as recorded on /hil/assertions, or None."""
     if not run.assertions:
         return None
-    items = [a.message for a in run.assertions]
+    items: list[dict[str, Any]] = []
+    for a in run.assertions:  # one message per check, or the runner's {"passed", "checks": [...]}
+        checks = a.message.get("checks")
+        items += [c for c in checks if isinstance(c, dict)] if isinstance(checks, list) else [a.message]
+    if len(run.assertions) == 1 and isinstance(run.assertions[0].message.get("passed"), bool):
+        return {"passed": run.assertions[0].message["passed"], "assertions": items}
     oks = [_passed(m) for m in items]
     final = [m for m in items if "verdict" in m or m.get("name") == "verdict"]
     passed = _passed(final[-1]) if final else all(o is not False for o in oks)

@@ -33,6 +33,8 @@ ASSERTIONS_TOPIC = "/hil/assertions"
 CAMERA_TOPIC = "/camera/image"
 #: Metadata keys (record "amos") that may hold the scenario's TOML text.
 SCENARIO_KEYS = ("scenario_toml", "scenario_text")
+#: The bench's packaged scenarios (hil/scenarios/<name>.toml).
+PACKAGED_SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 #: How far ahead of the body the camera looks (emulator.camera.CAMERA_AHEAD_M).
 CAMERA_AHEAD_M = 0.3
 
@@ -101,10 +103,16 @@ class RunData:
         return int(min(max(step - self.step0, 0), max(self.steps - 1, 0)))
 
     def scenario_text(self) -> str | None:
-        """The scenario's TOML as the runner stored it, or None."""
+        """The scenario's TOML as the runner stored it, else the packaged file of its name, or None."""
         for key in SCENARIO_KEYS:
             if self.metadata.get(key):
                 return self.metadata[key]
+        packaged = PACKAGED_SCENARIOS / f"{self.metadata.get('hil_scenario', '')}.toml"
+        if self.metadata.get("hil_scenario") and packaged.is_file():
+            try:
+                return packaged.read_text(encoding="utf-8")
+            except (OSError, UnicodeDecodeError):
+                return None
         return None
 
     def scenario_doc(self) -> dict[str, Any] | None:

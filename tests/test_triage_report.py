@@ -30,7 +30,6 @@ from emulator.body import Robot
 from emulator.camera import CAMERA_AHEAD_M, CameraRenderer, CameraView, TextureImages
 from emulator.course import TERRAIN_CLASSES, parse_course
 from emulator.sensors import SensorEncoder, SensorReading
-from emulator.truth import truth_record
 from emulator.wiring import bytes_to_degrees
 from hil.cli import main as hil_main
 from hil.triage import triage
@@ -64,6 +63,14 @@ WRONG = {"floor": "grass", "sand": "gravel", "gravel": "sand", "grass": "floor"}
 class _Cls:
     def __init__(self, terrain: str) -> None:
         self.terrain, self.group, self.confidence = terrain, TERRAIN_CLASSES[terrain], 0.9
+
+
+def _truth(step: int, state) -> dict:
+    """The /emulator/truth fields triage reads (emulator.truth's record has more)."""
+    return {"step": step, "t_s": state.t_s, "x_m": state.x_m, "pitch_deg": state.pitch_deg,
+            "foot_force_N": state.foot_force_N, "foot_on_ground": state.foot_on_ground.tolist(),
+            "terrain": state.terrain, "group": state.group, "current_A": state.current_A,
+            "energy_J": state.energy_J}
 
 
 def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, truth=True,
@@ -115,7 +122,7 @@ def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, 
             robot.step()
             state = robot.state
             if truth:
-                rec.write("/emulator/truth", truth_record(step + 1, state, np.zeros(19), step + 1, []), t)
+                rec.write("/emulator/truth", _truth(step + 1, state), t)
             if step in error_steps:
                 rec.write("/mboard/tx", {"step": step, "length": len(tx), "hex": tx.hex()}, t)
                 rec.write("/mboard/errors", {"step": step, "kind": "LinkTimeout", "message": "no reply in 0.2 s",

@@ -1,0 +1,92 @@
+"""`amos-hil replay` on a real short lockstep bench run (emulator + stack processes, no camera)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hil.cli import main as hil_main
+from hil.replay import replay
+from hil.runner import run_scenario
+from hil.triage import triage
+
+SCENARIO = """\
+name = "replay-short"
+duration_s = 4.0
+mode = "lockstep"
+
+[camera]
+images = "none"
+
+[[segment]]
+terrain = "floor"
+length_m = 5.0
+gait = "tripod"
+
+[expect]
+exit = "ok"
+min_cycles = 2
+"""
+RELAXED = SCENARIO.replace('gait = "tripod"\n', "")  # only the outcome: passes when the run ends normally
+IMPOSSIBLE = SCENARIO.replace('exit = "ok"', 'exit = "link-lost"')
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    base = tmp_path_factory.mktemp("bench")
+    path = base / "replay-short.toml"
+    path.write_text(SCENARIO)
+    return run_scenario(path, runs_dir=base / "runs"), base
+
+
+def _checks(d):
+    return [(c["name"], c["passed"], c["detail"]) for c in d["checks"]]
+
+
+def test_replay_gives_the_live_verdict(live, capsys):
+    result, _ = live
+    replayed, lost = replay(result.capture)
+    assert lost == {"complete": True, "lost_bytes": 0, "lost_messages": 0}
+    live_d, replay_d = result.to_dict(), replayed.to_dict()
+    assert replayed.passed == result.passed
+    assert _checks(replay_d) == _checks(live_d) and len(live_d["checks"]) >= 2
+    assert replay_d["segments"] == live_d["segments"] and replay_d["analysis"] == live_d["analysis"]
+    code = hil_main(["replay", str(result.capture), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == (0 if result.passed else 1) and out["replay"] is True
+    assert _checks(out) == _checks(live_d)
+
+
+def test_replay_exit_codes_follow_the_scenario(live, capsys):
+    result, base = live
+    relaxed, impossible = base / "relaxed.toml", base / "impossible.toml"
+    relaxed.write_text(RELAXED)
+    impossible.write_text(IMPOSSIBLE)
+    assert hil_main(["replay", str(result.capture), "--scenario", str(relaxed)]) == 0
+    assert "PASSED" in capsys.readouterr().out
+    assert hil_main(["replay", str(result.capture), "--scenario", str(impossible)]) == 1
+    out, err = capsys.readouterr()
+    assert "FAILED" in out and "FAIL exit: expected link-lost, got ok" in out and "failed: exit" in err
+
+
+def test_cut_capture_replays_and_says_what_was_lost(live, tmp_path, capsys):
+    result, _ = live
+    data = result.capture.read_bytes()
+    cut = tmp_path / "capture.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    code = hil_main(["replay", str(cut)])  # the scenario is in the metadata, at the start of the file
+    out = capsys.readouterr().out
+    # The run summary is at the end: lost, so the outcome is unknown and the exit check fails.
+    assert code == 1 and "capture cut off:" in out and "bytes lost" in out
+
+
+def test_triage_of_a_bench_capture_shows_its_verdict(live, tmp_path):
+    result, _ = live
+    s = triage(result.capture, tmp_path / "r")
+    assert s["verdict"]["passed"] == result.passed
+    assert [a["name"] for a in s["verdict"]["assertions"]] == [c.name for c in result.evaluation.checks]
+    assert s["steps"] == result.summary["steps"] and s["lost"]["complete"]
+    assert [g["terrain"] for g in s["segments"]] == ["floor"]
+    assert s["topics"]["/emulator/truth"] >= result.summary["steps"]
+    assert (tmp_path / "r" / "gait.png").is_file() and (tmp_path / "r" / "timeline.png").is_file()
