@@ -265,31 +265,31 @@ def _sleep_until(t: float) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("serve", help="serve the MBoard on a pty (the default command)",
-                              description=__doc__.split("\n\n")[1])
-    p.add_argument("--link", type=Path, required=True, help="path of the symlink to the pty slave")
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--link", type=Path, required=True, metavar="PATH", help="path of the symlink to the pty slave")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--course", type=Path, help="course TOML ([[segment]] tables, optional [faults])")
-    where.add_argument("--terrain", help="a uniform course of this terrain or group (default floor)")
+    where.add_argument("--course", type=Path, metavar="FILE", help="course TOML ([[segment]] tables, optional [faults])")
+    where.add_argument("--terrain", metavar="NAME", help="a uniform course of this terrain or group (default floor)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep: one control period per motor frame (default); realtime: wall clock")
     p.add_argument("--no-wire-time", dest="wire_time", action="store_false",
                    help="do not emulate the 57600 baud line's byte times")
-    p.add_argument("--truth", type=Path, help="write ground truth JSON lines here, one per step")
-    p.add_argument("--seed", type=int, default=0, help="seed of body, sensor noise, faults, textures")
+    p.add_argument("--truth", type=Path, metavar="FILE", help="write ground truth JSON lines here, one per step")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of body, sensor noise, faults, textures")
     cam = p.add_argument_group("camera")
-    cam.add_argument("--camera-port", type=int, help="serve the camera on 127.0.0.1:N (0 = a free port)")
-    cam.add_argument("--camera-fps", type=float, default=15.0, help="MJPEG stream rate (default 15)")
-    cam.add_argument("--camera-size", default="640x360", help="picture WxH (default 640x360)")
-    cam.add_argument("--images", type=Path, help="labelled image folder <DIR>/<class>/<image>")
-    cam.add_argument("--image-range", default="0:1",
+    cam.add_argument("--camera-port", type=int, metavar="N", help="serve the camera on 127.0.0.1:N (0 = a free port)")
+    cam.add_argument("--camera-fps", type=float, default=15.0, metavar="FPS", help="MJPEG stream rate (default 15)")
+    cam.add_argument("--camera-size", default="640x360", metavar="WxH", help="picture WxH (default 640x360)")
+    cam.add_argument("--images", type=Path, metavar="DIR", help="labelled image folder <DIR>/<class>/<image>")
+    cam.add_argument("--image-range", default="0:1", metavar="A:B",
                      help="fraction A:B of each class's sorted file list to show (default 0:1)")
-    cam.add_argument("--image-step-m", type=float, default=0.25,
+    cam.add_argument("--image-step-m", type=float, default=0.25, metavar="M",
                      help="metres walked per image shown (default 0.25)")
     flt = p.add_argument_group("faults (override the course file's [faults] table)")
-    flt.add_argument("--corrupt-rate", type=float, help="probability that a byte on the cable is corrupted")
-    flt.add_argument("--drop-rate", type=float, help="probability that a sensor request gets no reply")
-    flt.add_argument("--late-rate", type=float, help="probability that a reply is late")
-    flt.add_argument("--late-ms", type=float, help="how late a late reply is (default 50 ms)")
+    flt.add_argument("--corrupt-rate", type=float, metavar="P", help="probability that a byte on the cable is corrupted")
+    flt.add_argument("--drop-rate", type=float, metavar="P", help="probability that a sensor request gets no reply")
+    flt.add_argument("--late-rate", type=float, metavar="P", help="probability that a reply is late")
+    flt.add_argument("--late-ms", type=float, metavar="MS", help="how late a late reply is (default 50 ms)")
     flt.add_argument("--stuck-servo", action="append", metavar="NAME[@SECONDS]",
                      help="servo stops following commands from that simulated time (repeatable)")
     flt.add_argument("--disconnect-at", type=float, metavar="SECONDS",
