@@ -117,13 +117,17 @@ def test_sigint_exits_cleanly_too(emulator):
     assert code == 0 and out.strip() == "stopped 0" and not emu.link.is_symlink()
 
 
-def test_wire_time_mode_serves(emulator):
+def test_wire_time_mode_serves_no_faster_than_the_line(emulator):
     emu = emulator(wire_time=True)
     assert emu.lines["wire_time"] == "on"
-    for _ in range(3):
+    emu.exchange(frame_for(STAND_DEG))
+    t0 = time.perf_counter()
+    for _ in range(10):
         reply = emu.exchange(frame_for(STAND_DEG))
         assert len(reply) == 33 and reply[-1] == 0
-    assert len(emu.truth()) == 3
+    # a lower bound the emulator guarantees: 34 + 2 + 33 bytes of 10 bits at 57600 baud per step
+    assert time.perf_counter() - t0 >= 10 * 69 * 10 / 57600
+    assert len(emu.truth()) == 11
 
 
 @pytest.mark.parametrize("args, words", [
