@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from amos.capture import METADATA_NAME
-from hil.triage_data import PACKAGED_SCENARIOS, TRUTH_TOPIC, TriageError, open_capture
+from hil.triage_data import ASSERTIONS_TOPIC, PACKAGED_SCENARIOS, TRUTH_TOPIC, TriageError, open_capture
 
 
 def scenario_of(capture: Any, override: Path | None = None) -> Any:
@@ -63,9 +63,10 @@ def observation_of(capture: Any) -> tuple[Any, dict[str, Any]]:
 
 
 def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None = None) -> tuple[Any, dict]:
-    """Re-evaluate a capture: (hil.runner.BenchResult with run_dir the capture's folder, lost).
+    """Re-evaluate a capture: (hil.runner.BenchResult with run_dir the capture's folder, info).
 
-    lost: complete, lost_bytes, lost_messages of the capture.
+    info: "lost" (complete, lost_bytes, lost_messages of the capture) and
+    "recorded" (``recorded_verdict``: the live run's stored verdict, or None).
 
     diagram: where to draw the gait diagram (None: the run's own gait.png if it
     is next to the capture, else none is drawn).
@@ -91,9 +92,29 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
         )
     else:
         diagram = capture.path.parent / "gait.png"
-    lost = {"complete": capture.complete, "lost_bytes": capture.lost_bytes, "lost_messages": capture.lost_messages}
-    return BenchResult(sc, evaluation, summary, capture.path.parent, capture.path, diagram,
-                       time.perf_counter() - t0), lost
+    result = BenchResult(sc, evaluation, summary, capture.path.parent, capture.path, diagram,
+                         time.perf_counter() - t0)
+    info = {
+        "lost": {"complete": capture.complete, "lost_bytes": capture.lost_bytes,
+                 "lost_messages": capture.lost_messages},
+        "recorded": recorded_verdict(capture, result),
+    }
+    return result, info
+
+
+def recorded_verdict(capture: Any, result: Any) -> dict[str, Any] | None:
+    """The live run's verdict stored on /hil/assertions, and the checks whose result the replay changed.
+
+    A difference means the analysis or assertion code (or the scenario given
+    with --scenario) is not what the live run used.
+    """
+    stored = [m.message for m in capture.topic(ASSERTIONS_TOPIC) if isinstance(m.message.get("checks"), list)]
+    if not stored:
+        return None
+    live = {c.get("name"): c.get("passed") for c in stored[-1]["checks"] if isinstance(c, dict)}
+    now = {c.name: c.passed for c in result.evaluation.checks}
+    differs = sorted(n for n in set(live) | set(now) if live.get(n) != now.get(n))
+    return {"passed": stored[-1].get("passed"), "differs": differs}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -110,14 +131,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _main(args: argparse.Namespace) -> int:
     from hil.runner import format_table
 
-    result, lost = replay(args.capture, args.scenario, args.diagram)
+    result, info = replay(args.capture, args.scenario, args.diagram)
+    lost, recorded = info["lost"], info["recorded"]
     if args.json:
-        print(json.dumps(result.to_dict() | {"replay": True, "lost": lost}, indent=2))
+        print(json.dumps(result.to_dict() | {"replay": True} | info, indent=2))
     else:
         print(format_table(result))
         if not lost["complete"]:
             print(f"capture cut off: {lost['lost_bytes']} bytes lost"
                   + (f" (at least {lost['lost_messages']} messages)" if lost["lost_messages"] else ""))
+        if recorded is not None and recorded["differs"]:
+            print(f"the live run's recorded verdict was {'PASSED' if recorded['passed'] else 'FAILED'}; "
+                  f"the replay differs on: {', '.join(recorded['differs'])} "
+                  "(analysis or assertion code, or the scenario, changed since the run)")
+        elif recorded is not None:
+            print("same checks and results as the live run's recorded verdict")
     if not result.passed:
         for c in result.evaluation.failures:
             print(f"amos-hil: {result.scenario.name} failed: {c.name}: {c.detail}", file=sys.stderr)

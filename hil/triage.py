@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.triage_data import RunData, TriageError, load_run
+from hil.triage_data import RunData, TriageError, load_run, number
 
 #: At most this many miss frames are saved and listed in summary.md (all are counted).
 MAX_MISS_FRAMES = 50
@@ -146,8 +146,8 @@ def gait_summary(run: RunData) -> tuple[Any, list[dict[str, Any]]]:
         }
         t0, t1 = run.truth[a], run.truth[b - 1]
         if t0 and t1:
-            dx = _num(float(t1.get("x_m", math.nan)) - float(t0.get("x_m", math.nan)), 3)
-            de = float(t1.get("energy_J", math.nan)) - float(t0.get("energy_J", math.nan))
+            dx = _num(number(t1.get("x_m")) - number(t0.get("x_m")), 3)
+            de = number(t1.get("energy_J")) - number(t0.get("energy_J"))
             seg["distance_m"] = dx
             seg["energy_J_per_m"] = _num(de / dx, 1) if dx and dx > 0.01 else None
         segments.append(seg)
@@ -244,7 +244,7 @@ def faults(run: RunData) -> dict[str, Any]:
             {"step": e.message.get("step"), "kind": e.message.get("kind"), "message": e.message.get("message")}
             for e in run.errors[:20]
         ],
-        "link_counters": summary.get("link"),
+        "link_counters": summary.get("link") if isinstance(summary.get("link"), dict) else None,
         "exit_code": summary.get("exit_code"),
         "stop_reason": summary.get("stop_reason"),
         "warnings": warnings[:50],
@@ -260,7 +260,12 @@ def verdict(run: RunData) -> dict[str, Any] | None:
         checks = a.message.get("checks")
         items += [c for c in checks if isinstance(c, dict)] if isinstance(checks, list) else [a.message]
     if len(run.assertions) == 1 and isinstance(run.assertions[0].message.get("passed"), bool):
-        return {"passed": run.assertions[0].message["passed"], "assertions": items}
+        m = run.assertions[0].message
+        out = {"passed": m["passed"], "assertions": items}
+        for key in ("segments", "transitions"):
+            if isinstance(m.get(key), list):
+                out[key] = [x for x in m[key] if isinstance(x, dict)]
+        return out
     oks = [_passed(m) for m in items]
     final = [m for m in items if "verdict" in m or m.get("name") == "verdict"]
     passed = _passed(final[-1]) if final else all(o is not False for o in oks)
@@ -350,9 +355,23 @@ def markdown(s: dict[str, Any], run: RunData) -> str:
             detail = a.get("detail") or a.get("message") or ""
             lines.append(_row(name, {True: "pass", False: "**FAIL**", None: "?"}[ok], str(detail).replace("|", "/")))
         lines.append("")
+        if v.get("segments"):
+            cols = ["terrain", "expected_gait", "observed_gait", "settled_cycles", "duty_factor", "energy_J_per_m",
+                    "start_s", "stop_s"]
+            lines += ["The bench's segments (cycles after the gait settled):", "", _row(*cols), _row(*["---"] * len(cols))]
+            lines += [_row(*(g.get(k) for k in cols)) for g in v["segments"]]
+            lines.append("")
+        if v.get("transitions"):
+            cols = ["at_s", "from", "to", "latency_cycles", "settle_cycles", "boundary_m"]
+            lines += ["Gait switches:", "", _row(*cols), _row(*["---"] * len(cols))]
+            lines += [_row(*(t.get(k) for k in cols)) for t in v["transitions"]]
+            lines.append("")
     lines += ["## Gait diagram", "", f"![gait diagram]({s['outputs'].get('gait_diagram', 'gait.png')})", ""]
     lines += [
-        _row("#", "terrain", "time (s)", "gait", "cycles", "expected", "commanded", "c", "current (A)", "J/m"),
+        "Per stretch of terrain under the body (ground truth; without it, per commanded c), all cycles:",
+        "",
+        _row("#", "terrain", "time (s)", "majority label", "cycles", "expected", "commanded", "c", "current (A)",
+             "J/m"),
         _row(*["---"] * 10),
     ]
     for g in s["segments"]:

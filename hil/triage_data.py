@@ -183,7 +183,8 @@ def _floats(value: Any, n: int) -> np.ndarray | None:
     return arr if np.isfinite(arr).all() else None
 
 
-def _number(value: Any) -> float:
+def number(value: Any) -> float:
+    """A JSON number as float; nan for anything else."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return math.nan
     return float(value)
@@ -237,9 +238,9 @@ def load_run(path: str | Path) -> RunData:
         if m.topic == "/mboard/sensors":
             foot = _floats(m.message.get("foot"), 6)
             if foot is not None:
-                sensors[step] = (foot, _number(m.message.get("current_A")))
+                sensors[step] = (foot, number(m.message.get("current_A")))
         elif m.topic == "/control/commands" or (m.topic == "/control/neurons" and step not in c_at):
-            c_at[step] = _number(m.message.get("c"))
+            c_at[step] = number(m.message.get("c"))
         elif m.topic == TRUTH_TOPIC:
             truth_at[step] = m.message
     steps = sorted(sensors)

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from amos.control import CONTROL_PERIOD_S
-from hil.triage_data import RunData
+from hil.triage_data import RunData, number
 
 _GAIT_COLOURS = {"tripod": "tab:green", "tetrapod": "tab:orange", "wave": "tab:blue", "unknown": "tab:red"}
 
@@ -78,9 +78,12 @@ def plot_gait(run: RunData, analysis: Any, path: Path) -> Path:
     if np.isfinite(run.c).any():
         edges = np.flatnonzero(np.diff(run.c) != 0) + 1
         for a, b in zip(np.concatenate(([0], edges)), np.concatenate((edges, [n]))):
+            if not math.isfinite(run.c[a]):
+                continue
             gait = names.get(float(run.c[a]), "")
             ax.broken_barh([(a * p, (b - a) * p)], (-1.3, 0.5), facecolors=_GAIT_COLOURS.get(gait, "0.6"))
-            ax.text(a * p + 0.05, -1.05, f"{gait or '?'} c={run.c[a]:g}", fontsize=7, va="center", color="w")
+            if (b - a) * p > 0.04 * t_end:  # room for the label
+                ax.text(a * p + 0.05, -1.05, f"{gait or '?'} c={run.c[a]:g}", fontsize=7, va="center", color="w")
     for t, text in _switch_events(run):
         ax.axvline(t, color="tab:purple", lw=1)
     ax.set_yticks([-1.05, *range(6)], ["commanded", *LEG_NAMES])
@@ -165,7 +168,7 @@ def plot_timeline(run: RunData, miss_list: list[dict[str, Any]], path: Path) -> 
 
     ax_i.plot(t, run.current_A, color="tab:blue", lw=0.8, label="measured (sensors)")
     if run.has_truth:
-        truth_i = np.array([float(r.get("current_A", math.nan)) if r else math.nan for r in run.truth])
+        truth_i = np.array([number(r.get("current_A")) if r else math.nan for r in run.truth])
         ax_i.plot(t, truth_i, color="tab:orange", lw=0.6, alpha=0.8, label="emulator (truth)")
     ax_i.set_ylabel("current (A)")
     ax_i.set_xlabel("time (s)")

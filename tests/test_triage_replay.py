@@ -46,8 +46,9 @@ def _checks(d):
 
 def test_replay_gives_the_live_verdict(live, capsys):
     result, _ = live
-    replayed, lost = replay(result.capture)
-    assert lost == {"complete": True, "lost_bytes": 0, "lost_messages": 0}
+    replayed, info = replay(result.capture)
+    assert info["lost"] == {"complete": True, "lost_bytes": 0, "lost_messages": 0}
+    assert info["recorded"] == {"passed": result.passed, "differs": []}
     live_d, replay_d = result.to_dict(), replayed.to_dict()
     assert replayed.passed == result.passed
     assert _checks(replay_d) == _checks(live_d) and len(live_d["checks"]) >= 2
@@ -64,7 +65,9 @@ def test_replay_exit_codes_follow_the_scenario(live, capsys):
     relaxed.write_text(RELAXED)
     impossible.write_text(IMPOSSIBLE)
     assert hil_main(["replay", str(result.capture), "--scenario", str(relaxed)]) == 0
-    assert "PASSED" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    # The relaxed scenario has no gait check: the replay says it differs from the recorded verdict.
+    assert "PASSED" in out and "the replay differs on: segment 0 floor gait" in out
     assert hil_main(["replay", str(result.capture), "--scenario", str(impossible)]) == 1
     out, err = capsys.readouterr()
     assert "FAILED" in out and "FAIL exit: expected link-lost, got ok" in out and "failed: exit" in err
