@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -33,6 +35,7 @@ from emulator.sensors import SensorEncoder, SensorReading
 from emulator.wiring import bytes_to_degrees
 from hil.cli import main as hil_main
 from hil.triage import triage
+from hil.triage_data import TriageError
 
 SCENARIO = """\
 name = "unit-triage"
@@ -278,3 +281,52 @@ def test_bad_file_is_one_error_line(tmp_path, capsys, kind):
         assert code == 1 and err.startswith("amos-hil: error: ") and err.count("\n") == 1, err
         assert {"garbage": "not an MCAP", "empty": "not an MCAP", "foreign": "not an amos capture",
                 "missing": "no capture"}[kind] in err
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cut=st.integers(min_value=0, max_value=2**31), flip=st.booleans())
+def test_any_cut_or_flipped_byte_triages_or_fails_with_one_line(run, tmp_path_factory, cut, flip):
+    path, _ = run
+    full = path.read_bytes()
+    data = bytearray(full[: cut % (len(full) + 1)])
+    if flip and len(data) > 64:
+        data[len(data) // 2] ^= 0x5A
+    bad = tmp_path_factory.mktemp("bad") / "capture.mcap"
+    bad.write_bytes(bytes(data))
+    try:
+        s = triage(bad, None)
+    except TriageError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    json.dumps(s)
+    lost = s["lost"]
+    if len(data) < len(full):
+        assert not lost["complete"] and s["steps"] <= STEPS
+    if flip and lost["complete"]:
+        assert lost["problems"] or s["steps"] == STEPS
+
+
+def test_odd_field_types_do_not_break_triage(tmp_path):
+    path = tmp_path / "odd.mcap"
+    with Recorder(path, {"scenario": "odd", "scenario_toml": "not [valid toml"}) as rec:
+        rec.register_all(TOPICS)
+        rec.register("/emulator/truth", "hil.Truth", {"type": "object"})
+        rec.register("/hil/assertions", "hil.Assertion", {"type": "object"})
+        for step in range(120):
+            foot = [1.0] * 6 if step % 10 else "feet"
+            rec.write("/mboard/sensors", {"step": step, "foot": foot, "current_A": "high" if step == 3 else 5.0}, step)
+            rec.write("/control/commands", {"step": step, "c": "fast" if step == 5 else 0.19}, step)
+            rec.write("/emulator/truth", {"step": step + 1, "x_m": "far" if step == 7 else step * 0.01,
+                                          "terrain": 3 if step == 9 else "floor", "energy_J": None}, step)
+        rec.write("/vision/classification", {"step": "7", "terrain": 5}, 10)
+        rec.write("/vision/classification", {"step": 8, "terrain": "sand", "group": None}, 10)
+        rec.write("/gait/decision", {"step": 1, "c": "x", "gait": 2}, 11)
+        rec.write("/mboard/errors", {"step": None, "kind": 3, "consecutive": "many"}, 12)
+        rec.write("/hil/assertions", {"checks": "none", "passed": "yes"}, 13)
+        rec.write("/run/summary", {"steps": "all", "link": "cable", "exit_code": None}, 14)
+        rec.write_image("/camera/image", b"not a jpeg", 10)
+    s = triage(path, tmp_path / "r")
+    json.dumps(s)
+    assert s["first_step"] == 1 and s["steps"] == 119 and s["faults"]["link_errors"] == 1 and s["faults"]["link_counters"] is None
+    assert [m["classified"] for m in s["misses"]] == ["sand"]
+    assert (tmp_path / "r" / "summary.md").is_file()
