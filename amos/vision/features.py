@@ -23,6 +23,9 @@ class _Extractor(TransformerMixin, BaseEstimator):
     def fit(self, X, y=None):
         return self
 
+    def __sklearn_is_fitted__(self) -> bool:
+        return True  # nothing to learn
+
     def transform(self, X) -> list[np.ndarray]:
         cv2.setNumThreads(self.cv_threads)
         items = tqdm(X, desc=f"{type(self).__name__} features", unit="img", disable=not self.progress, leave=False)

@@ -79,6 +79,12 @@ def _pairwise_coupling(r: np.ndarray) -> np.ndarray:
     return p
 
 
+def _libsvm_decision(svc: SVC, K: np.ndarray) -> np.ndarray:
+    """One-vs-one values (n, pairs), positive for the pair's first class (libsvm's sign)."""
+    dec = svc.decision_function(K)
+    return -dec.reshape(-1, 1) if dec.ndim == 1 else dec
+
+
 class KernelSvm(ClassifierMixin, BaseEstimator):
     """Multi-class SVM with per-class probabilities.
 
@@ -112,8 +118,10 @@ class KernelSvm(ClassifierMixin, BaseEstimator):
         self.classes_ = svc.classes_
         self.support_vectors_ = X[svc.support_]
         self.n_support_ = svc.n_support_.astype(np.int64)
-        self.dual_coef_ = svc.dual_coef_.astype(np.float64)
-        self.intercept_ = svc.intercept_.astype(np.float64)
+        # scikit-learn negates libsvm's binary coefficients; keep libsvm's sign throughout
+        sign = -1.0 if len(self.classes_) == 2 else 1.0
+        self.dual_coef_ = sign * svc.dual_coef_.astype(np.float64)
+        self.intercept_ = sign * svc.intercept_.astype(np.float64)
         self.prob_a_, self.prob_b_ = self._calibrate(K, y)
         return self
 
@@ -126,9 +134,9 @@ class KernelSvm(ClassifierMixin, BaseEstimator):
             for train, test in StratifiedKFold(n_splits=n_splits).split(K, y):
                 fold = SVC(kernel="precomputed", C=self.C, decision_function_shape="ovo")
                 fold.fit(K[np.ix_(train, train)], y[train])
-                oof[test] = fold.decision_function(K[np.ix_(test, train)])
+                oof[test] = _libsvm_decision(fold, K[np.ix_(test, train)])
         else:  # one image of some class: fall back to in-sample values
-            oof = SVC(kernel="precomputed", C=self.C, decision_function_shape="ovo").fit(K, y).decision_function(K)
+            oof = _libsvm_decision(SVC(kernel="precomputed", C=self.C, decision_function_shape="ovo").fit(K, y), K)
         a = np.empty(oof.shape[1])
         b = np.empty(oof.shape[1])
         p = 0
