@@ -298,10 +298,11 @@ def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], ch
         rec.register(_TOPIC_ASSERT, "amos.HilAssertions",
                      {"type": "object", "title": "amos.HilAssertions",
                       "description": "the bench's checks of this run", "additionalProperties": True})
-        for m in stack_capture.messages:
-            rec.write(m.topic, m.message, m.log_time_ns)
-        for t in truth:
-            rec.write(_TOPIC_TRUTH, t, int(round(float(t["t_s"]) * 1e9)))
+        # Truth interleaved by log time, so a cut-off capture still has the truth of the steps it keeps.
+        items = [(m.log_time_ns, m.topic, m.message) for m in stack_capture.messages]
+        items += [(int(round(float(t["t_s"]) * 1e9)), _TOPIC_TRUTH, t) for t in truth]
+        for t_ns, topic, message in sorted(items, key=lambda item: item[0]):
+            rec.write(topic, message, t_ns)
         rec.write(_TOPIC_ASSERT, checks, last_ns)
     return out
 
