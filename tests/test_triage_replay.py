@@ -82,6 +82,9 @@ def test_cut_capture_replays_and_says_what_was_lost(live, tmp_path, capsys):
     out = capsys.readouterr().out
     # The run summary is at the end: lost, so the outcome is unknown and the exit check fails.
     assert code == 1 and "capture cut off:" in out and "bytes lost" in out
+    s = triage(cut, None)  # the truth is interleaved with the stack's topics: half of it is kept
+    assert 0 < s["topics"]["/emulator/truth"] < result.summary["steps"]
+    assert s["segments"][0]["terrain"] == "floor"
 
 
 def test_triage_of_a_bench_capture_shows_its_verdict(live, tmp_path):
