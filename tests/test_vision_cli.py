@@ -1,0 +1,54 @@
+"""`amos vision` train / classify / evaluate on a small generated image folder."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import pytest
+import skimage.data
+
+from amos.cli import main
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    root = tmp_path_factory.mktemp("terrain")
+    for name in ("grass", "gravel", "brick"):
+        image = getattr(skimage.data, name)()
+        (root / name).mkdir()
+        for n, y in enumerate(range(0, 512 - 96 + 1, 42)):
+            for m, x in enumerate(range(0, 512 - 96 + 1, 84)):
+                cv2.imwrite(str(root / name / f"{n * 10 + m}.png"), image[y : y + 96, x : x + 96])
+    (root / "grass" / "broken.png").write_bytes(b"\x89PNG truncated")
+    return root
+
+
+def test_train_classify_evaluate(folder, tmp_path, capsys):
+    model = tmp_path / "m.npz"
+    assert main(["vision", "train", str(folder), "--features", "sift", "--out", str(model),
+                 "--train-per-class", "20", "--vocabulary-size", "20", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["n_train"] == 60 and report["skipped"] == 1 and report["n_test"] > 0
+
+    assert main(["vision", "classify", str(model), str(folder / "brick" / "0.png"), "--json"]) == 0
+    line = json.loads(capsys.readouterr().out)
+    assert line["class"] == "brick" and line["group"] == "stiff"
+    assert 0 < line["confidence"] <= 1 and line["ms"] > 0
+
+    assert main(["vision", "evaluate", str(model), str(folder), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {"accuracy", "n", "per_class", "confusion", "classes"}
+    assert result["n"] == report["n_test"]  # the held-out block the model recorded
+    assert result["classes"] == ["brick", "grass", "gravel"]
+    assert result["accuracy"] >= 0.8
+
+
+def test_errors_are_one_line_and_non_zero(folder, tmp_path, capsys):
+    bogus = tmp_path / "bogus.npz"
+    bogus.write_text("nope")
+    assert main(["vision", "classify", str(bogus), str(folder / "brick" / "0.png")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("amos: error:") and err.count("\n") == 1 and "Traceback" not in err
+    assert main(["vision", "train", str(tmp_path / "nowhere"), "--out", str(bogus)]) == 1
+    assert "does not exist" in capsys.readouterr().err
