@@ -165,10 +165,20 @@ def _energy(obs: Observation, a: int, b: int) -> tuple[float | None, float | Non
 
 
 def _stuck_legs(analysis: GaitAnalysis, from_step: int) -> tuple[str, ...]:
-    lifts = [l[l >= from_step] for l in lift_offs(analysis.contact)]
+    """Legs that stopped stepping regularly after from_step.
+
+    A leg counts when it lifts less than a quarter as often as the typical leg,
+    or when it does not lift exactly once in at least half of the cycles.
+    """
+    lifts = [l[l >= from_step] for l in lift_offs(analysis.contact, GaitRule().min_swing_fraction)]
     counts = np.array([len(l) for l in lifts])
     typical = np.median(counts)
-    return tuple(sorted(LEG_NAMES[j] for j in range(6) if counts[j] < 0.25 * typical or typical == 0))
+    stuck = {LEG_NAMES[j] for j in range(6) if typical == 0 or counts[j] < 0.25 * typical}
+    after = [c for c in analysis.cycles if c.start >= from_step]
+    if after:
+        irregular = np.mean([~np.isfinite(c.lift_phase) for c in after], axis=0)
+        stuck |= {LEG_NAMES[j] for j in np.flatnonzero(irregular >= 0.5)}
+    return tuple(sorted(stuck))
 
 
 def _fault_start_s(scenario: Scenario) -> float:
@@ -256,6 +266,11 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
             if seg.gait is not None:
                 checks.append(Check(f"segment {i} {seg.terrain}", False, "the robot never reached it"))
             continue
+        if i == 0 and i not in settle_step and seg.gait is not None:
+            # the start is a transition too: the delay lines fill (82 steps) before the gait shows
+            start_settle = settle_latency(cycles, 0, seg.gait)
+            if start_settle is not None:
+                settle_step[0] = next(c.start for c in cycles if c.start == round(start_settle * c.period_steps))
         lo = max(a, settle_step.get(i, a))
         hi = min([b, *[s for s in switch_steps if s > lo]])
         inside = [c for c in cycles if lo <= c.start and c.stop <= hi]

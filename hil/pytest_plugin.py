@@ -1,11 +1,20 @@
 """pytest plugin: `--hil-port PORT` runs the bench tests on a real robot.
 
-Without the option the bench tests spawn the emulator on a pty.
+Without the option the bench tests spawn the emulator on a pty. The
+``hil_run`` fixture runs a scenario (``hil.runner.run_scenario``) against
+whichever it is and remembers the run; when the test fails, its capture is
+kept and its path printed in the report (``pytest_runtest_makereport``).
+Passing runs under pytest's temporary folder are removed with it.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any, Callable
+
 import pytest
+
+_RUNS_KEY = pytest.StashKey[list]()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -15,9 +24,58 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         default=None,
         help="serial port of a real AMOS II MBoard (e.g. /dev/ttyUSB0); default: spawn the emulator",
     )
+    group.addoption(
+        "--hil-camera",
+        default=None,
+        help="with --hil-port: the robot's camera source for the stack (e.g. 0 or /dev/video0)",
+    )
+    group.addoption(
+        "--hil-runs",
+        default=None,
+        help="keep every bench run's folder here (default: pytest's tmp path; failures are reported)",
+    )
 
 
 @pytest.fixture
 def hil_port(request: pytest.FixtureRequest) -> str | None:
     """The real robot's port given with --hil-port, or None for the emulator."""
     return request.config.getoption("--hil-port")
+
+
+@pytest.fixture
+def hil_run(request: pytest.FixtureRequest, hil_port: str | None, tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Any]:
+    """``hil_run(scenario, **kwargs) -> BenchResult``: run a scenario on the emulator or robot."""
+    from hil.runner import run_scenario
+
+    runs_opt = request.config.getoption("--hil-runs")
+    runs_dir = Path(runs_opt) if runs_opt else tmp_path_factory.mktemp("hil-runs")
+    camera = request.config.getoption("--hil-camera")
+    request.node.stash[_RUNS_KEY] = []
+
+    def run(scenario: Any, **kwargs: Any) -> Any:
+        kwargs.setdefault("port", hil_port)
+        kwargs.setdefault("runs_dir", runs_dir)
+        kwargs.setdefault("camera", camera)
+        result = run_scenario(scenario, **kwargs)
+        request.node.stash[_RUNS_KEY].append(result)
+        return result
+
+    return run
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Any:
+    report = yield
+    runs = item.stash.get(_RUNS_KEY, [])
+    if report.when == "call" and report.failed and runs:
+        lines = []
+        for r in runs:
+            lines.append(f"{r.scenario.name}: capture {r.capture}")
+            lines.append(f"{r.scenario.name}: gait diagram {r.diagram}")
+            lines += [f"{r.scenario.name}: FAIL {c.name}: {c.detail}" for c in r.evaluation.failures]
+        report.sections.append(("amos-hil captures", "\n".join(lines)))
+        terminal = item.config.pluginmanager.get_plugin("terminalreporter")
+        if terminal is not None:
+            for r in runs:
+                terminal.write_line(f"\namos-hil: {item.nodeid}: capture kept at {r.capture}")
+    return report

@@ -1,0 +1,42 @@
+"""Bench tests: the shipped scenarios on the emulator (or, with --hil-port, the robot)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from hil.scenario import load_scenario
+
+pytestmark = pytest.mark.hil
+SCENARIOS = Path(__file__).resolve().parents[1] / "hil" / "scenarios"
+FAULTS = ["fault-corrupt", "fault-drop", "fault-late", "fault-stuck", "fault-disconnect"]
+
+
+def _check(result) -> None:
+    assert result.passed, "; ".join(f"{c.name}: {c.detail}" for c in result.evaluation.failures)
+
+
+@pytest.mark.parametrize("name", ["fig12a", "fig12b", "misclassification"])
+def test_course(hil_run, name: str) -> None:
+    _check(hil_run(SCENARIOS / f"{name}.toml"))
+
+
+@pytest.mark.parametrize("name", FAULTS)
+def test_fault_ends_in_the_documented_outcome(hil_run, name: str) -> None:
+    result = hil_run(SCENARIOS / f"{name}.toml")
+    _check(result)
+    assert result.capture.is_file() and result.diagram.is_file()
+
+
+def test_wrong_expectations_fail_with_the_reason(hil_run, hil_port) -> None:
+    if hil_port is not None:
+        pytest.skip("needs the emulator's disconnect fault")
+    scenario = load_scenario(SCENARIOS / "fault-disconnect.toml")
+    wrong = dataclasses.replace(
+        scenario, name="wrong-expectations", expect=dataclasses.replace(scenario.expect, exit="ok"))
+    result = hil_run(wrong)
+    assert not result.passed
+    failed = {c.name: c.detail for c in result.evaluation.failures}
+    assert "exit" in failed and "expected ok, got link-lost" in failed["exit"]
