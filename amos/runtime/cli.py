@@ -44,6 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--link-timeout", type=float, default=0.2, metavar="S")
     p.add_argument("--classifier-timeout", type=float, default=10.0, metavar="S",
                    help="report the classifier silent after this long without a result")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="realtime: run the loop thread SCHED_FIFO at priority N (needs privilege; 0 = off)")
     p.add_argument("--scenario", default="adhoc", help="scenario name stored in the capture")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     p.set_defaults(func=_run)
@@ -69,6 +71,7 @@ def _run(args: argparse.Namespace) -> int:
         max_link_failures=args.max_link_failures,
         link_timeout_s=args.link_timeout,
         classifier_timeout_s=args.classifier_timeout,
+        rt_priority=args.rt_priority,
         scenario=args.scenario,
     )
     stop = threading.Event()

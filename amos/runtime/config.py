@@ -26,7 +26,9 @@ class RunConfig:
     source or None. model: terrain model file or None (then the gait table's
     default c). gaits: gait table file or None (the paper's). duration_s:
     None runs until stopped. frame_every: lockstep only, one frame per k steps.
-    record: MCAP path or None. scenario and metadata go into the capture.
+    record: MCAP path or None. rt_priority: real time only, SCHED_FIFO priority
+    (1..99) for the loop's thread, 0 for normal scheduling. scenario and
+    metadata go into the capture.
     """
 
     port: str
@@ -43,6 +45,7 @@ class RunConfig:
     max_link_failures: int = 3
     link_timeout_s: float = 0.2
     classifier_timeout_s: float = 10.0
+    rt_priority: int = 0
     scenario: str = "adhoc"
     metadata: dict[str, str] = field(default_factory=dict)
 
@@ -57,6 +60,8 @@ class RunConfig:
             raise RunError("--model needs --camera: there is nothing to classify")
         if self.max_link_failures < 1:
             raise RunError(f"max_link_failures must be ≥ 1, got {self.max_link_failures}")
+        if not 0 <= self.rt_priority <= 99:
+            raise RunError(f"rt_priority must be in 0..99, got {self.rt_priority}")
         if not self.classifier_timeout_s > 0 or not self.link_timeout_s > 0:
             raise RunError("timeouts must be positive")
 

@@ -33,10 +33,11 @@ from amos.capture import TOPICS, Recorder
 from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller, ControlOutput
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
 from amos.mboard import MBoardError, MBoardLink, SensorReading
-from amos.runtime.classifier import Classifier, VisionResult, VisionWorker
+from amos.runtime.classifier import Classifier, ProcessClassifier, VisionResult, VisionWorker
 from amos.runtime.clock import LockstepClock, RealtimeClock
 from amos.runtime.config import EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP, RunConfig, RunSummary
 from amos.runtime.safety import LinkWatchdog, standing_posture
+from amos.runtime.sched import loop_scheduling
 
 log = logging.getLogger(__name__)
 
@@ -314,7 +315,8 @@ def run_stack(
 ) -> RunSummary:
     """Run the online stack; returns why and how it ended.
 
-    classifier: a loaded model to use instead of loading ``config.model``.
+    classifier: an object with ``classify(frame)`` run in the worker thread,
+    instead of ``config.model`` classified in a child process.
     recorder: an open Recorder to record into (the caller closes it; the
     stack's TOPICS are registered on it) instead of ``config.record``.
     stop: set it (from any thread or a signal handler) to end the run.
@@ -324,12 +326,13 @@ def run_stack(
     started = time.perf_counter()
     table = load_gait_table(config.gaits)
     selector = GaitSelector(table, config.confidence_threshold, config.hysteresis_frames)
-    if classifier is None and config.model is not None:
-        from amos.vision import load_model
-
-        classifier = load_model(config.model)
     with contextlib.ExitStack() as stack:
+        if classifier is None and config.model is not None:
+            process = ProcessClassifier(config.model)
+            stack.callback(process.close)
+            classifier = process
         run = _Run(config, None, selector, None, stop)
+        problems = stack.enter_context(loop_scheduling(not run.clock.lockstep, config.rt_priority))
         link = stack.enter_context(MBoardLink(config.port, timeout=config.link_timeout_s, on_bytes=run.on_bytes))
         run.link = link
         if recorder is None and config.record is not None:
@@ -337,6 +340,8 @@ def run_stack(
         if recorder is not None:
             recorder.register_all(TOPICS)
             run.recorder = recorder
+        for problem in problems:
+            run.event("run", "warning", problem)
         if config.camera is not None:
             run.start_vision(classifier)
             stack.callback(run.worker.stop)
