@@ -21,7 +21,14 @@ from pathlib import Path
 from typing import Any
 
 from amos.capture import METADATA_NAME
-from hil.triage_data import ASSERTIONS_TOPIC, PACKAGED_SCENARIOS, TRUTH_TOPIC, TriageError, open_capture
+from hil.triage_data import (
+    ASSERTIONS_TOPIC,
+    PACKAGED_SCENARIOS,
+    SCENARIO_KEY,
+    TRUTH_TOPIC,
+    TriageError,
+    open_capture,
+)
 
 
 def scenario_of(capture: Any, override: Path | None = None) -> Any:
@@ -31,7 +38,7 @@ def scenario_of(capture: Any, override: Path | None = None) -> Any:
     if override is not None:
         return load_scenario(override)
     meta = capture.metadata.get(METADATA_NAME, {})
-    text = meta.get("scenario_toml")
+    text = meta.get(SCENARIO_KEY)
     if text:
         try:
             doc = tomllib.loads(text)

@@ -14,7 +14,8 @@ the bench's own gait analysis (``hil.analysis``) and writes into ``out``::
 The summary dict: file, metadata, duration_s, steps, topics (→ count), lost
 (complete, lost_bytes, lost_messages, problems, filled_steps, last_step),
 gait (the whole run), segments (per terrain stretch: gait, cycles, labels,
-expected gait, commanded gait, energy), classifications (count, misses,
+expected gait, commanded gait, energy), switches (gait decisions that
+changed c), classifications (count, misses,
 group_misses), misses (list), faults (link errors by kind, counters, stop
 reason, warnings), verdict (from /hil/assertions, or None), outputs.
 """
@@ -31,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from hil.triage_data import RunData, TriageError, load_run, number
+from hil.scenario import TERRAIN_GROUPS
+from hil.triage_data import SCENARIO_KEY, RunData, TriageError, load_run, number
 
 #: At most this many miss frames are saved and listed in summary.md (all are counted).
 MAX_MISS_FRAMES = 50
@@ -105,22 +107,12 @@ def _segments(run: RunData) -> list[tuple[int, int, str, str]]:
     return out
 
 
-def _gait_name_of_c(run: RunData) -> dict[float, str]:
-    """c → gait name from the decisions' own record (the table the run used)."""
-    names: dict[float, str] = {}
-    for d in run.decisions:
-        c, gait = d.message.get("c"), d.message.get("gait")
-        if isinstance(c, (int, float)) and isinstance(gait, str):
-            names[float(c)] = gait
-    return names
-
-
 def gait_summary(run: RunData) -> tuple[Any, list[dict[str, Any]]]:
     """The whole run's GaitAnalysis and one dict per terrain stretch."""
     from hil.analysis import analyze, cycles_between, summarize
 
     analysis = analyze(run.foot)
-    names = _gait_name_of_c(run)
+    names = run.gait_names()
     expected = _expected_gaits(run)
     segments = []
     for i, (a, b, terrain, group) in enumerate(_segments(run)):
@@ -164,6 +156,18 @@ def _expected_gaits(run: RunData) -> dict[str, str]:
     return out
 
 
+def switches(run: RunData) -> list[dict[str, Any]]:
+    """The stack's gait decisions that changed c (/gait/decision), in order."""
+    out = []
+    for d in run.decisions:
+        m = d.message
+        if isinstance(m.get("step"), int) and m.get("c") != m.get("previous_c"):
+            out.append({"step": m["step"], "t_s": _num(run.time_s(m["step"]), 3),
+                        "from": m.get("previous_group"), "to": m.get("group"), "c": _num(m.get("c")),
+                        "gait": m.get("gait"), "terrain": m.get("terrain"), "reason": m.get("reason")})
+    return out
+
+
 def _frame_for(run: RunData, log_time_ns: int) -> Any:
     """The camera frame a classification was made from: same log time, else the last before."""
     best = None
@@ -196,8 +200,6 @@ def misses(run: RunData, out: Path | None) -> tuple[dict[str, Any], list[dict[st
         counts["with_truth"] += 1
         if truth == terrain:
             continue
-        from hil.scenario import TERRAIN_GROUPS
-
         truth_group = TERRAIN_GROUPS.get(truth, "?")
         counts["misses"] += 1
         counts["group_misses"] += msg.get("group") != truth_group
@@ -217,7 +219,7 @@ def misses(run: RunData, out: Path | None) -> tuple[dict[str, Any], list[dict[st
             data = frame.decode()
             if data is not None:
                 ext = "png" if frame.format.lower() == "png" else "jpg"
-                name = f"frame-{msg.get('frame')}-step-{step}-{terrain}-not-{truth}.{ext}".translate(_SAFE)
+                name = f"frame-{msg.get('frame')}-step-{step}-{terrain}-not-{truth}".translate(_SAFE)[:120] + f".{ext}"
                 (out / "misses" / name).write_bytes(data)
                 miss["image"] = f"misses/{name}"
         found.append(miss)
@@ -308,13 +310,14 @@ def triage(path: str | Path, out: str | Path | None) -> dict[str, Any]:
         "lost": lost_data(run),
         "gait": analysis.to_dict(),
         "segments": segments,
+        "switches": switches(run),
         "classifications": counts,
         "misses": miss_list,
         "faults": faults(run),
         "verdict": verdict(run),
         "outputs": {},
     }
-    summary["metadata"].pop("scenario_toml", None)
+    summary["metadata"].pop(SCENARIO_KEY, None)
     if out_dir is not None:
         from hil.triage_plots import plot_gait, plot_timeline
 

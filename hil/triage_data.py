@@ -31,8 +31,8 @@ from hil.errors import HilError
 TRUTH_TOPIC = "/emulator/truth"
 ASSERTIONS_TOPIC = "/hil/assertions"
 CAMERA_TOPIC = "/camera/image"
-#: Metadata keys (record "amos") that may hold the scenario's TOML text.
-SCENARIO_KEYS = ("scenario_toml", "scenario_text")
+#: Metadata key (record "amos") of the scenario's TOML text (hil.runner stores it).
+SCENARIO_KEY = "scenario_toml"
 #: The bench's packaged scenarios (hil/scenarios/<name>.toml).
 PACKAGED_SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 #: How far ahead of the body the camera looks (emulator.camera.CAMERA_AHEAD_M).
@@ -102,11 +102,19 @@ class RunData:
         """Row of ``step`` in the arrays, clipped to the run."""
         return int(min(max(step - self.step0, 0), max(self.steps - 1, 0)))
 
+    def gait_names(self) -> dict[float, str]:
+        """c → gait name, as the run's /gait/decision messages name them."""
+        names: dict[float, str] = {}
+        for d in self.decisions:
+            c, gait = d.message.get("c"), d.message.get("gait")
+            if isinstance(c, (int, float)) and not isinstance(c, bool) and isinstance(gait, str):
+                names[float(c)] = gait
+        return names
+
     def scenario_text(self) -> str | None:
         """The scenario's TOML as the runner stored it, else the packaged file of its name, or None."""
-        for key in SCENARIO_KEYS:
-            if self.metadata.get(key):
-                return self.metadata[key]
+        if self.metadata.get(SCENARIO_KEY):
+            return self.metadata[SCENARIO_KEY]
         packaged = PACKAGED_SCENARIOS / f"{self.metadata.get('hil_scenario', '')}.toml"
         if self.metadata.get("hil_scenario") and packaged.is_file():
             try:
@@ -145,15 +153,17 @@ class RunData:
     def camera_terrain(self, step: int) -> str | None:
         """Ground truth terrain under the camera at ``step``, or None without truth.
 
-        Uses the truth record's own camera terrain if it has one, else the
-        stored course at x + CAMERA_AHEAD_M, else the terrain under the body.
+        The frame of step s is taken before that step's motor frame, so the
+        state is the one the emulator reached after its step s (the truth
+        row of stack step s − 1). Uses the record's own camera terrain if it
+        has one, else the stored course at x + CAMERA_AHEAD_M, else the
+        terrain under the body.
         """
-        record = self.truth[self.index(step)] if self.steps else None
+        record = self.truth[self.index(step - 1)] if self.steps else None
         if record is None:
             return None
-        for key in ("camera_terrain", "terrain_camera"):
-            if isinstance(record.get(key), str):
-                return record[key]
+        if isinstance(record.get("camera_terrain"), str):
+            return record["camera_terrain"]
         course = self.course()
         x = record.get("x_m")
         if course and isinstance(x, (int, float)) and math.isfinite(x):

@@ -74,7 +74,7 @@ def plot_gait(run: RunData, analysis: Any, path: Path) -> Path:
         for a, b in zip(edges[::2], edges[1::2]):
             colour = _GAIT_COLOURS.get(label[a], "0.35") if label[a] else "0.35"
             ax.broken_barh([(a * p, (b - a) * p)], (row - 0.4, 0.8), facecolors=colour)
-    names = _gait_name_of_c(run)
+    names = run.gait_names()
     if np.isfinite(run.c).any():
         edges = np.flatnonzero(np.diff(run.c) != 0) + 1
         for a, b in zip(np.concatenate(([0], edges)), np.concatenate((edges, [n]))):
@@ -100,15 +100,6 @@ def plot_gait(run: RunData, analysis: Any, path: Path) -> Path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
-
-
-def _gait_name_of_c(run: RunData) -> dict[float, str]:
-    names: dict[float, str] = {}
-    for d in run.decisions:
-        c, gait = d.message.get("c"), d.message.get("gait")
-        if isinstance(c, (int, float)) and isinstance(gait, str):
-            names[float(c)] = gait
-    return names
 
 
 def _class_series(values: list[str | None], order: list[str]) -> np.ndarray:
@@ -154,7 +145,7 @@ def plot_timeline(run: RunData, miss_list: list[dict[str, Any]], path: Path) -> 
     ax_t.set_title(f"{title}: terrain, selected c and current")
 
     ax_c.step(t, run.c, where="post", color="tab:purple")
-    names = _gait_name_of_c(run)
+    names = run.gait_names()
     for c, gait in names.items():
         ax_c.axhline(c, color=_GAIT_COLOURS.get(gait, "0.5"), lw=0.8, ls=":")
         ax_c.text(t[-1] if len(t) else 0, c, f" {gait}", fontsize=7, va="center",
