@@ -15,9 +15,13 @@ The summary dict: file, metadata, duration_s, steps, topics (→ count), lost
 (complete, lost_bytes, lost_messages, problems, filled_steps, last_step),
 gait (the whole run), segments (per terrain stretch: gait, cycles, labels,
 expected gait, commanded gait, energy), switches (gait decisions that
-changed c), classifications (count, misses,
-group_misses), misses (list), faults (link errors by kind, counters, stop
-reason, warnings), verdict (from /hil/assertions, or None), outputs.
+changed c), classifications (count, with_truth, misses, group_misses),
+misses (list), faults (link errors by kind, counters, stop reason,
+warnings), verdict (from /hil/assertions, or None), outputs.
+
+A miss: a classification whose terrain differs from the ground truth
+terrain under the camera (/emulator/truth ``camera_terrain``, else the
+stored course at x + 0.3 m). Without ground truth nothing is a miss.
 """
 
 from __future__ import annotations
