@@ -32,7 +32,6 @@ import numpy as np
 
 from hil.analysis import (
     LEG_NAMES,
-    REFERENCE_LEG,
     UNKNOWN,
     GaitAnalysis,
     GaitRule,
