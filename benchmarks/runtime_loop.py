@@ -3,8 +3,7 @@
 Measures, per configuration (no camera / camera + SURF classifier / + MCAP
 recording): the 26.8 Hz loop's period jitter and lateness, the classifier's
 rate, and how many control cycles pass between a classification that
-triggers a gait switch and the first step that walks with the new c. Then the
-recorder's cost per control step (the loop's own writes, timed directly).
+triggers a gait switch and the first step that walks with the new c.
 
     .venv/bin/python benchmarks/runtime_loop.py --duration 30
 """
@@ -14,16 +13,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-import numpy as np
 
-from amos.capture import TOPICS, Recorder
 from amos.runtime import RunConfig, run_stack
 from amos.vision import TerrainClassifier
 
@@ -75,36 +70,6 @@ def run_case(name: str, config: RunConfig) -> dict:
     }
 
 
-def recorder_cost(steps: int) -> dict:
-    """µs per control step spent in Recorder.write for one step's messages."""
-    neurons = {"step": 0, "c": 0.19, "walk": "forward", "cpg": [0.1, 0.2], "pcpg": [0.3, 0.4],
-               "psn": [0.5, 0.6], "premotor": {k: 0.1 for k in ("TR", "TL", "CR", "FTi_middle", "FTi_front_hind", "BJ")}}
-    commands = {"step": 0, "c": 0.19, "commands": {f"M{i}": 0.123456789 for i in range(19)}}
-    tx = {"step": 0, "length": 36, "hex": "ab" * 36}
-    rx = {"step": 0, "length": 33, "hex": "cd" * 33}
-    sensors = {"step": 0, "foot": [1.0] * 6, "ir": [0.1] * 6, "ultrasonic": [0.0, 0.0], "ldr": [0.7] * 3,
-               "inclinometer": [128.0, 127.0], "current_A": 1.5}
-    with tempfile.TemporaryDirectory() as tmp:
-        rec = Recorder(Path(tmp) / "cost.mcap", {"scenario": "bench"})
-        rec.register_all(TOPICS)
-        per_step = []
-        for step in range(steps):
-            t = step * 37_200_000
-            start = time.perf_counter()
-            for topic, msg in (("/control/neurons", neurons), ("/control/commands", commands),
-                               ("/mboard/tx", tx), ("/mboard/rx", rx), ("/mboard/sensors", sensors)):
-                rec.write(topic, msg, t)
-            per_step.append((time.perf_counter() - start) * 1e6)
-            if step % 27 == 26:
-                time.sleep(0.001)  # let the writer thread run, as the loop's sleep does
-        start = time.perf_counter()
-        rec.close()
-        close_ms = (time.perf_counter() - start) * 1e3
-        size = (Path(tmp) / "cost.mcap").stat().st_size
-    return {"steps": steps, "median_us": statistics.median(per_step), "p99_us": float(np.percentile(per_step, 99)),
-            "max_us": max(per_step), "close_ms": close_ms, "bytes_per_step": size / steps, "chunks": rec.stats.chunks}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=30.0)
@@ -143,7 +108,6 @@ def main() -> None:
                 proc.wait(10)
             results[-1]["loadavg_after"] = load_average()
             print(json.dumps(results[-1]), flush=True)
-    print(json.dumps({"recorder": recorder_cost(2000)}), flush=True)
 
 
 if __name__ == "__main__":

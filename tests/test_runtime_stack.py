@@ -129,6 +129,12 @@ def test_lockstep_run_without_camera_walks_with_the_default_gait(board, tmp_path
     assert bytes.fromhex(tx["hex"]) == b.frames[3] + b"\x02\x00"
     summary_msg = cap.topic("/run/summary")[0].message
     assert summary_msg["exit_code"] == 0 and summary_msg["steps"] == 27
+    # Every message uses only the fields its topic's JSON schema names.
+    for m in cap:
+        schema = cap.schemas[m.topic][1]
+        if schema.get("additionalProperties") is not True:
+            assert set(m.message) <= set(schema["properties"]), m.topic
+    assert cap.schemas["/control/commands"][0] == "amos.MotorCommands"
 
 
 def test_standing_posture_keeps_feet_down_and_joints_in_range():

@@ -192,3 +192,15 @@ def test_cli_with_a_model_file(trained, pty_board, tmp_path):
     meta = read_capture(capture).metadata["amos"]
     assert meta["model"] == str(path) and len(meta["model_sha256"]) == 64
     assert '"group": "rough"' in result.stdout
+
+
+def test_cli_with_a_broken_model_file_is_a_clear_error(pty_board, tmp_path):
+    path = tmp_path / "broken.model"
+    path.write_bytes(b"this is not a model")
+    result = subprocess.run(
+        [sys.executable, "-m", "amos", "run", "--port", pty_board.path, "--camera", str(tmp_path),
+         "--model", str(path), "--duration", "0.5"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 1
+    assert result.stderr.count("\n") == 1 and "cannot load terrain model" in result.stderr
