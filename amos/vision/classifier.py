@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.pipeline import FeatureUnion, Pipeline
+from threadpoolctl import threadpool_limits
 
 from amos.vision.encoding import BagOfWords
 from amos.vision.errors import ModelFormatError, VisionError
@@ -114,7 +115,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
     max_keypoints: strongest kept (None: all); contrast_threshold: SIFT
     detector; root_sift: RootSIFT descriptors; hessian_threshold: SURF;
     power: histogram power normalisation; hue_bins, colour_weight: colour part;
-    cv_threads: OpenCV threads while extracting; seed: k-means and folds.
+    cv_threads: OpenCV, BLAS and OpenMP threads (1 leaves the
+    other core to the control loop); seed: k-means and folds.
 
     Learned: ``pipeline_``, ``classes_`` (str (k,)), ``training_`` (dict: how
     and on which files it was trained; empty when fitted directly).
@@ -166,7 +168,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
             raise VisionError(f"{len(images)} images but {len(labels)} labels")
         pipeline = build_pipeline(**self.get_params())
         _set_progress(pipeline, progress)
-        pipeline.fit(list(images), labels)
+        with threadpool_limits(self.cv_threads):
+            pipeline.fit(list(images), labels)
         _set_progress(pipeline, False)
         self.pipeline_ = pipeline
         self.classes_ = pipeline[-1].classes_
@@ -179,7 +182,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         proba = np.full((len(rows), len(self.classes_)), 1.0 / len(self.classes_))
         evidence = rows.any(axis=1)
         if evidence.any():
-            proba[evidence] = self.pipeline_[-1].predict_proba(rows[evidence])
+            with threadpool_limits(self.cv_threads):
+                proba[evidence] = self.pipeline_[-1].predict_proba(rows[evidence])
         return proba
 
     def predict(self, images, progress: bool = False) -> np.ndarray:
@@ -188,7 +192,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         out = np.full(len(rows), UNKNOWN, dtype=object)
         evidence = rows.any(axis=1)
         if evidence.any():
-            out[evidence] = self.pipeline_[-1].predict(rows[evidence])
+            with threadpool_limits(self.cv_threads):
+                out[evidence] = self.pipeline_[-1].predict(rows[evidence])
         return out.astype(str)
 
     def _encode(self, images: list, progress: bool) -> np.ndarray:
@@ -200,7 +205,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         if progress:  # a private copy: classify() may run on the shared one meanwhile
             pipeline = copy.deepcopy(pipeline)
             _set_progress(pipeline, True)
-        rows = np.array(pipeline[:-1].transform(frames), dtype=np.float64)
+        with threadpool_limits(self.cv_threads):
+            rows = np.array(pipeline[:-1].transform(frames), dtype=np.float64)
         for i, frame in enumerate(frames):
             if isinstance(frame, np.ndarray) and is_blank(frame):
                 rows[i] = 0.0
@@ -213,7 +219,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         start = time.perf_counter()
         row = self._encode([as_uint8(frame)], progress=False)
         if row.any():
-            proba = self.pipeline_[-1].predict_proba(row)[0]
+            with threadpool_limits(self.cv_threads):
+                proba = self.pipeline_[-1].predict_proba(row)[0]
             best = int(np.argmax(proba))
             terrain, confidence = str(self.classes_[best]), float(proba[best])
         else:

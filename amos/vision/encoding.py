@@ -53,17 +53,12 @@ class BagOfWords(TransformerMixin, BaseEstimator):
         rng = np.random.default_rng(self.seed)
         if len(stacked) > self.max_descriptors:
             stacked = stacked[rng.choice(len(stacked), self.max_descriptors, replace=False)]
-        batch = max(1024, 3 * self.vocabulary_size)
-        kmeans = MiniBatchKMeans(n_clusters=self.vocabulary_size, batch_size=batch, n_init=1, random_state=self.seed)
-        epochs = 5
-        with tqdm(total=epochs, desc="vocabulary", unit="epoch", disable=not self.progress, leave=False) as bar:
-            for _ in range(epochs):
-                order = rng.permutation(len(stacked))
-                for start in range(0, len(order), batch):
-                    chunk = stacked[order[start : start + batch]]
-                    if len(chunk) >= self.vocabulary_size or hasattr(kmeans, "cluster_centers_"):
-                        kmeans.partial_fit(chunk)
-                bar.update()
+        kmeans = MiniBatchKMeans(
+            n_clusters=self.vocabulary_size, batch_size=max(1024, 3 * self.vocabulary_size), n_init=1, random_state=self.seed
+        )
+        with tqdm(total=1, desc=f"vocabulary of {self.vocabulary_size} words", disable=not self.progress, leave=False) as bar:
+            kmeans.fit(stacked)
+            bar.update()
         self.vocabulary_ = kmeans.cluster_centers_.astype(np.float32)
         return self
 

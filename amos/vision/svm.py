@@ -17,6 +17,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from scipy.optimize import minimize
 from sklearn.model_selection import StratifiedKFold
 from sklearn.svm import SVC
+from tqdm.auto import tqdm
 
 from amos.vision.errors import VisionError
 
@@ -95,11 +96,12 @@ class KernelSvm(ClassifierMixin, BaseEstimator):
     ``prob_a_``/``prob_b_`` float64 (k(k-1)/2,), ``gamma_`` float.
     """
 
-    def __init__(self, kernel: str = "chi2", C: float = 10.0, gamma: float | None = None, seed: int = 0):
+    def __init__(self, kernel: str = "chi2", C: float = 10.0, gamma: float | None = None, seed: int = 0, progress: bool = False):
         self.kernel = kernel
         self.C = C
         self.gamma = gamma
         self.seed = seed
+        self.progress = progress
 
     def fit(self, X, y):
         X = np.asarray(X, np.float64)
@@ -131,7 +133,8 @@ class KernelSvm(ClassifierMixin, BaseEstimator):
         k = len(self.classes_)
         oof = np.zeros((len(y), k * (k - 1) // 2))
         if n_splits >= 2:
-            for train, test in StratifiedKFold(n_splits=n_splits).split(K, y):
+            folds = StratifiedKFold(n_splits=n_splits).split(K, y)
+            for train, test in tqdm(list(folds), desc="SVM calibration folds", disable=not self.progress, leave=False):
                 fold = SVC(kernel="precomputed", C=self.C, decision_function_shape="ovo")
                 fold.fit(K[np.ix_(train, train)], y[train])
                 oof[test] = _libsvm_decision(fold, K[np.ix_(test, train)])

@@ -1,0 +1,63 @@
+"""Frames per second of TerrainClassifier.classify on whole 640x360 BGR frames, one core.
+
+Usage: .venv/bin/python benchmarks/vision_speed.py [--data ../shared/data] [--frames 40]
+Models are trained on 39 terrain images per class; the frames are held-out terrain
+images resized to 640x360. Prints JSON lines and a Markdown table (medians).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from amos.vision import PAPER_CONFIG, train_classifier
+from amos.vision.data import load_image_folder
+from amos.vision.images import read_image
+
+CONFIGS = {
+    "sift (default)": {"features": "sift"},
+    "sift (paper: full frame, contrast 0.04, rbf)": {k: v for k, v in PAPER_CONFIG.items() if k != "features"} | {"features": "sift"},
+    "sift, no shrink": {"features": "sift", "max_side": None},
+    "surf": {"features": "surf"},
+    "hue": {"features": "hue"},
+    "sift+hue": {"features": "sift+hue"},
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    parser.add_argument("--frames", type=int, default=40)
+    args = parser.parse_args()
+    folder = load_image_folder(args.data / "terrain", verify=False)
+    picks = np.linspace(0, len(folder.paths) - 1, args.frames).astype(int)
+    frames = [cv2.resize(read_image(folder.paths[i]), (640, 360), interpolation=cv2.INTER_LINEAR) for i in picks]
+    rows = []
+    with threadpool_limits(1):
+        cv2.setNumThreads(1)
+        for name, params in CONFIGS.items():
+            params = dict(params)
+            model, _ = train_classifier(args.data / "terrain", train_per_class=39, evaluate_test=False, **params)
+            model.classify(frames[0])  # warm-up
+            latencies = []
+            for frame in frames:
+                start = time.perf_counter()
+                model.classify(frame)
+                latencies.append((time.perf_counter() - start) * 1000.0)
+            median = float(np.median(latencies))
+            row = {"config": name, "median_ms": median, "fps": 1000.0 / median, "p90_ms": float(np.percentile(latencies, 90))}
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+    print("\n| configuration | median ms / frame | frames/s | p90 ms |\n| --- | ---: | ---: | ---: |")
+    for row in rows:
+        print(f"| {row['config']} | {row['median_ms']:.1f} | {row['fps']:.1f} | {row['p90_ms']:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""The classifier on the real terrain and object photos (skipped where ../shared/data is absent)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from amos.vision import block_split, load_image_folder, run_config
+
+pytestmark = pytest.mark.realdata
+
+
+def _subset(folder, split, per_class_test: int):
+    labels = np.asarray(folder.labels)
+    test = np.concatenate([split.test[labels[split.test] == c][:: max(1, int(np.sum(labels[split.test] == c)) // per_class_test)][:per_class_test] for c in folder.classes])
+    return (
+        [folder.paths[i] for i in split.train],
+        [folder.labels[i] for i in split.train],
+        [folder.paths[i] for i in test],
+        [folder.labels[i] for i in test],
+    )
+
+
+def test_terrain_with_few_training_images(terrain_dir):
+    folder = load_image_folder(terrain_dir, verify=False)
+    assert len(folder.classes) == 7
+    split = block_split(folder.labels, train_per_class=10, seed=0)
+    train_x, train_y, test_x, test_y = _subset(folder, split, 10)
+    result = run_config({"features": "sift", "vocabulary_size": 60}, train_x, train_y, test_x, test_y)
+    assert result.n == 70
+    assert result.accuracy >= 0.75
+    shuffled = list(np.random.default_rng(0).permutation(train_y))
+    assert run_config({"features": "sift", "vocabulary_size": 60}, train_x, shuffled, test_x, test_y).accuracy < 0.5
+
+
+def test_objects_beat_chance(objects_dir):
+    folder = load_image_folder(objects_dir, verify=False)
+    classes = folder.classes[:5]
+    keep = [i for i, label in enumerate(folder.labels) if label in classes]
+    labels = [folder.labels[i] for i in keep]
+    split = block_split(labels, n_blocks=10, test_blocks=5, gap=0, train_per_class=10, seed=0)
+    test = split.test[::5]
+    result = run_config(
+        {"features": "sift", "vocabulary_size": 60},
+        [folder.paths[keep[i]] for i in split.train], [labels[i] for i in split.train],
+        [folder.paths[keep[i]] for i in test], [labels[i] for i in test],
+    )
+    assert result.accuracy > 0.45  # chance is 0.2
