@@ -39,6 +39,10 @@ def register(subparsers) -> None:
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(func=_evaluate)
 
+    from amos.vision.experiments import add_parser as add_experiments
+
+    add_experiments(sub)
+
 
 def _train(args: argparse.Namespace) -> int:
     from amos.vision.classifier import PAPER_CONFIG
