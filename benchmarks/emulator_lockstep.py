@@ -3,7 +3,9 @@
 A pyserial client does what the production driver does once per control
 step: write a 34-byte motor frame, write the 2-byte sensor request, read the
 33-byte reply. Measured with and without wire-time emulation; reported as
-steps per second and as a multiple of real time (one step = 0.0372 s).
+steps per second and as a multiple of real time (one step = 0.0372 s), with
+the emulator process's CPU time per step (which does not depend on how busy
+the machine is).
 
     .venv/bin/python benchmarks/emulator_lockstep.py [--steps 1000] [--repeats 5] [--json]
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -32,8 +35,14 @@ PERIOD_S = 0.0372
 STAND_DEG = np.array([25.0, -5.0, -35.0] * 2 + [45.0] * 6 + [-125.0] * 6 + [0.0])
 
 
-def run_once(steps: int, wire_time: bool, truth: bool, request_buffer: int) -> float:
-    """Steps per second for one emulator process."""
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds a process has used so far (/proc/PID/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def run_once(steps: int, wire_time: bool, truth: bool, request_buffer: int) -> tuple[float, float]:
+    """Steps per second, and emulator CPU ms per step, for one emulator process."""
     with tempfile.TemporaryDirectory() as tmp:
         link = Path(tmp) / "ttyAMOS"
         cmd = [sys.executable, "-m", "emulator", "--link", str(link)]
@@ -54,18 +63,19 @@ def run_once(steps: int, wire_time: bool, truth: bool, request_buffer: int) -> f
                 port.write(frames[k % 64])
                 port.write(request)
                 port.read(33)
-            t0 = time.perf_counter()
+            t0, cpu0 = time.perf_counter(), cpu_s(proc.pid)
             for k in range(steps):
                 port.write(frames[k % 64])
                 port.write(request)
                 if len(port.read(33)) != 33:
                     raise SystemExit("short reply")
             elapsed = time.perf_counter() - t0
+            cpu = cpu_s(proc.pid) - cpu0
             port.close()
         finally:
             proc.terminate()
             proc.wait(timeout=10)
-    return steps / elapsed
+    return steps / elapsed, cpu / steps * 1e3
 
 
 def main() -> int:
@@ -82,20 +92,23 @@ def main() -> int:
     ]
     results = []
     for name, wire, truth, buf in cases:
-        rates = [run_once(args.steps if not wire else args.steps // 4, wire, truth, buf)
-                 for _ in range(args.repeats)]
+        runs = [run_once(args.steps if not wire else args.steps // 4, wire, truth, buf)
+                for _ in range(args.repeats)]
+        rates = [r for r, _ in runs]
         med = statistics.median(rates)
         results.append({"case": name, "median_steps_per_s": round(med, 1),
                          "x_real_time": round(med * PERIOD_S, 2),
+                         "emulator_cpu_ms_per_step": round(statistics.median(c for _, c in runs), 3),
                          "runs_steps_per_s": [round(r, 1) for r in rates]})
     if args.json:
         print(json.dumps(results, indent=1))
     else:
-        print("| case | median steps/s | × real time | runs (steps/s) |")
-        print("|---|---|---|---|")
+        print("| case | median steps/s | × real time | emulator CPU ms/step | runs (steps/s) |")
+        print("|---|---|---|---|---|")
         for r in results:
             runs = ", ".join(f"{v:.0f}" for v in r["runs_steps_per_s"])
-            print(f"| {r['case']} | {r['median_steps_per_s']:.0f} | {r['x_real_time']:.1f} | {runs} |")
+            print(f"| {r['case']} | {r['median_steps_per_s']:.0f} | {r['x_real_time']:.1f} "
+                  f"| {r['emulator_cpu_ms_per_step']:.2f} | {runs} |")
     return 0
 
 

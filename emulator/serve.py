@@ -41,6 +41,7 @@ import time
 import tomllib
 import tty
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -51,6 +52,11 @@ from emulator.faults import FaultInjector, FaultSpec, merge, parse_stuck_servo, 
 from emulator.sensors import SensorEncoder, SensorReading
 from emulator.truth import TruthWriter, truth_record
 from emulator.wiring import bytes_to_degrees
+
+if TYPE_CHECKING:
+    from emulator.body import Robot
+    from emulator.camera import CameraRenderer
+    from emulator.course import Course
 
 log = logging.getLogger(__name__)
 
@@ -136,7 +142,7 @@ class PtyLink:
 class BoardServer:
     """The pty loop around BoardProtocol, the body, sensors, faults and truth."""
 
-    def __init__(self, link: PtyLink, robot, course, *, period_s: float, lockstep: bool, wire_time: bool,
+    def __init__(self, link: PtyLink, robot: Robot, course: Course, *, period_s: float, lockstep: bool, wire_time: bool,
                  faults: FaultInjector, encoder: SensorEncoder, truth: TruthWriter | None) -> None:
         self.link = link
         self.period_s = period_s
@@ -297,7 +303,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_main)
 
 
-def _load_course(args: argparse.Namespace):
+def _load_course(args: argparse.Namespace) -> tuple[Course, FaultSpec]:
     from emulator.course import Course, parse_course
 
     if args.course is None:
@@ -366,7 +372,7 @@ def _main(args: argparse.Namespace) -> int:
         os.close(stop_w)
 
 
-def _make_renderer(args: argparse.Namespace, terrains: set[str]):
+def _make_renderer(args: argparse.Namespace, terrains: set[str]) -> CameraRenderer | None:
     """The camera's renderer, or None without --camera-port (camera options are checked anyway)."""
     import cv2
 

@@ -166,16 +166,20 @@ def test_malformed_course_is_a_clear_error(tmp_path, text, words):
 def test_posture_follows_commands(emulator):
     emu = emulator()
     rng = np.random.default_rng(5)
-    for _ in range(2):
-        target = np.clip(STAND_DEG + rng.uniform(-12, 12, 19), LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])
+    ctr = np.array([name[0] == "C" for name in MOTOR_NAMES])
+    # legs up (CTr near its top), so no servo carries the body and every one can track
+    targets = [np.clip(np.where(ctr, rng.uniform(68, 75, 19), STAND_DEG + rng.uniform(-12, 12, 19)),
+                       LIMITS_DEG[:, 0], LIMITS_DEG[:, 1]) for _ in range(2)]
+    for target, other in zip(targets, targets[::-1]):
         for _ in range(30):
             emu.exchange(frame_for(target))
         last = emu.truth()[-1]
         # the angles the board decoded are the ones commanded, within one byte step ...
         assert np.allclose(last["command_deg"], target, atol=1.0)
         # ... and the servos got there
-        assert np.allclose(last["joint_deg"], target, atol=ANGLE_TOL_DEG), (
-            np.array(last["joint_deg"]) - target)
+        error = np.abs(np.array(last["joint_deg"]) - target)
+        assert np.all(error < ANGLE_TOL_DEG), error
+        assert np.abs(np.array(last["joint_deg"]) - other).mean() > 2 * ANGLE_TOL_DEG
     assert last["step"] == 60 and last["frames"] == 60
 
 
