@@ -73,6 +73,8 @@ class RunSummary:
     exit_code: 0 duration reached, 2 safety stop (link), 130 interrupted.
     gait_switches: ``GaitDecision.to_dict()`` plus "step", in order.
     timing: real-time loop timing (``TimingStats.to_dict()``), None in lockstep.
+    log_duration_s: steps × 0.0372 s in lockstep, the loop's wall time in real
+    time; wall_s: the whole call, start-up and shutdown included.
     """
 
     exit_code: int

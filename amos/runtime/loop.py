@@ -345,17 +345,19 @@ def run_stack(
         if config.camera is not None:
             run.start_vision(classifier)
             stack.callback(run.worker.stop)
+        loop_started = time.perf_counter()
         try:
             exit_code, reason = run.loop()
         finally:
             run.stand()
+        loop_s = time.perf_counter() - loop_started
         timing = run.clock.timing()
         summary = RunSummary(
             exit_code=exit_code,
             stop_reason=reason,
             clock=config.clock,
             steps=run.step,
-            log_duration_s=run.step * CONTROL_PERIOD_S if run.clock.lockstep else time.perf_counter() - started,
+            log_duration_s=run.step * CONTROL_PERIOD_S if run.clock.lockstep else loop_s,
             wall_s=time.perf_counter() - started,
             c=selector.c,
             group=selector.group,
