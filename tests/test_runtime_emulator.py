@@ -111,3 +111,13 @@ def test_lockstep_against_the_emulator_is_repeatable(emulator, tmp_path):
         emu.stop()
         sensors.append([m.message for m in read_capture(capture).topic("/mboard/sensors")])
     assert len(sensors[0]) == 27 and sensors[0] == sensors[1]
+
+
+def test_opencv_opens_the_emulator_stream(emulator, terrain_dir):
+    from amos.camera import OpenCVCamera, open_camera
+
+    emu = emulator("--terrain", "grass", "--camera-port", "0", "--images", str(terrain_dir))
+    with open_camera(emu.lines["camera"]) as cam:
+        assert isinstance(cam, OpenCVCamera)
+        frame = cam.read()
+    assert frame is not None and frame.image.shape == (360, 640, 3)

@@ -203,3 +203,45 @@ def test_cli_with_a_broken_model_file_is_a_clear_error(pty_board, tmp_path):
     )
     assert result.returncode == 1
     assert result.stderr.count("\n") == 1 and "cannot load terrain model" in result.stderr
+
+
+def test_process_classifier_matches_the_model_and_survives_bad_frames(trained, tmp_path):
+    from amos.runtime.classifier import ProcessClassifier
+
+    model, sure = trained
+    path = tmp_path / "terrain.model"
+    model.save(path)
+    image = cv2.imread(str(sure["gravel"][0]))
+    remote = ProcessClassifier(path)
+    try:
+        got = remote.classify(image)
+        want = vision.load_model(path).classify(image)
+        assert (got.terrain, got.group) == (want.terrain, want.group) == ("gravel", "rough")
+        assert got.confidence == pytest.approx(want.confidence)
+        assert got.probabilities == pytest.approx(want.probabilities)
+        with pytest.raises(vision.VisionError):
+            remote.classify(image[:0])  # an empty frame: the child reports it and goes on
+        assert remote.classify(image).terrain == "gravel"
+        remote._process.kill()
+        remote._process.wait()
+        with pytest.raises(vision.VisionError, match="died"):
+            remote.classify(image)
+    finally:
+        remote.close()
+
+
+def test_realtime_run_with_a_model_file_and_real_time_priority(trained, pty_board, tmp_path):
+    import os
+
+    model, sure = trained
+    path = tmp_path / "terrain.model"
+    model.save(path)
+    folder = _folder(tmp_path, sure["gravel"][:6])
+    policy = os.sched_getscheduler(0)
+    summary = run_stack(
+        RunConfig(port=pty_board.path, camera=str(folder), model=path, clock="realtime", duration_s=2.0,
+                  hysteresis_frames=2, rt_priority=10)
+    )
+    assert os.sched_getscheduler(0) == policy  # restored after the run
+    assert summary.exit_code == EXIT_OK and summary.classifications == 6
+    assert summary.group == "rough" and not [w for w in summary.warnings if "priority" in w]

@@ -214,11 +214,13 @@ class ProcessClassifier:
             self._process.stdin.flush()
             answer = self._read()
         except (OSError, ValueError) as exc:
-            answer = {"error": f"{type(exc).__name__}: {exc}"}
+            answer, problem = {}, f": {type(exc).__name__}: {exc}"
+        else:
+            problem = ""
         if "result" in answer:
             return Classification(**answer["result"])
         if not answer:
-            raise VisionError(f"the classifier process died (exit code {self._process.poll()})")
+            raise VisionError(f"the classifier process died (exit code {self._process.poll()}){problem}")
         raise VisionError(answer["error"])
 
     def close(self) -> None:
