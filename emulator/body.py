@@ -1,15 +1,16 @@
 """The robot's body: a planar (sagittal) pymunk model of the torso and six legs.
 
-The torso is one rigid body; each leg ends in a foot body held by a pivot
-joint at the position its three servo angles put it (forward kinematics of
-TC swing, CTr lift, FTi extension, projected onto the sagittal plane). The
-pivot's force on a foot is bounded, so an overloaded leg gives way. Feet touch
+The torso is one rigid body; each leg ends in a foot body (it does not roll)
+held where its three servo angles put it (forward kinematics of TC swing,
+CTr lift, FTi extension, projected onto the sagittal plane): a groove joint
+fixes the foot's fore-aft place with a bounded force, and a damped spring
+along the leg gives it vertical compliance, so stance legs share the load. Feet touch
 the ground through pymunk collisions; the foot–ground handler reads each
 foot's contact impulse and applies the ground model (emulator.terrain) of the
 segment it touches. Left and right legs share the plane and never touch each
 other or the torso.
 
-Servo torques come from the pivot forces through the legs' Jacobians; the
+Servo torques come from the legs' forces on the feet through their Jacobians; the
 current is the servos' draw at those torques and speeds plus an idle draw.
 """
 
@@ -33,7 +34,7 @@ CONTROL_PERIOD_S = 0.0372
 MAX_SUBSTEP_S = CONTROL_PERIOD_S / 8
 SUPPLY_V = 5.0
 #: Draw of the board, sensors and idling servos (A).
-IDLE_CURRENT_A = 1.2
+IDLE_CURRENT_A = 1.0
 #: The current sensor (Zap 25 byte) encodes about -67..+67 A; stay inside.
 MAX_CURRENT_A = 60.0
 GRAVITY = 9.81
@@ -45,13 +46,15 @@ TORSO_LENGTH_M = 0.36
 TORSO_HEIGHT_M = 0.06
 FOOT_RADIUS_M = 0.012
 #: Leg segments: coxa, femur, tibia (m).
-COXA_M, FEMUR_M, TIBIA_M = 0.04, 0.075, 0.115
+COXA_M, FEMUR_M, TIBIA_M = 0.04, 0.12, 0.12
 #: Femur elevation above horizontal at CTr = 45° (the stance angle).
 FEMUR_STANCE_RAD = math.radians(10.0)
-#: Largest force a leg's servos can put on its foot (N): about stall torque / lever.
+#: Knee: the tibia bends from the femur line by (−FTi − KNEE_OFFSET_DEG).
+KNEE_OFFSET_DEG = 65.0
+#: Largest fore-aft force a leg can put on its foot (N): about stall torque / lever.
 LEG_MAX_FORCE_N = 40.0
 #: Vertical compliance of a leg (servo play and structure): a spring along the leg.
-LEG_STIFFNESS_N_M = 3000.0
+LEG_STIFFNESS_N_M = 600.0
 LEG_DAMPING_N_S_M = 40.0
 SPRING_REST_M = 0.1
 #: Half length of the vertical groove the foot slides in.
@@ -106,7 +109,7 @@ def leg_kinematics(joint_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     q = np.radians(np.asarray(joint_deg, dtype=np.float64)[_LEG_JOINTS])  # (6, 3)
     alpha = q[:, 0]
     eps = q[:, 1] - math.radians(45.0) + FEMUR_STANCE_RAD
-    delta = -q[:, 2] - math.radians(30.0)  # knee deflection of the tibia from the femur
+    delta = -q[:, 2] - math.radians(KNEE_OFFSET_DEG)  # knee deflection of the tibia from the femur
     tib = delta - eps  # tibia angle below horizontal
     r = COXA_M + FEMUR_M * np.cos(eps) + TIBIA_M * np.cos(tib)
     h = -FEMUR_M * np.sin(eps) + TIBIA_M * np.sin(tib)
@@ -251,7 +254,7 @@ class Robot:
             self._apply_drag(leg, foot)
         self._contact_impulse[:] = 0.0
         self._space.step(dt)
-        # Force the leg put on each foot: m·Δv/dt − gravity − contact − drag, in the body frame.
+        # Force the leg put on each foot: m·Δv/dt + m·g − contact − drag, in the body frame.
         cos_t, sin_t = math.cos(torso.angle), math.sin(torso.angle)
         force_body = np.zeros((6, 2))
         for leg, foot in enumerate(self._feet):
@@ -295,8 +298,8 @@ class Robot:
         leg = self._leg_of[arbiter.shapes[0]]
         j = arbiter.total_impulse
         n = arbiter.normal
-        self._contact_impulse[leg, 0] -= j.x
-        self._contact_impulse[leg, 1] -= j.y
+        self._contact_impulse[leg, 0] += j.x  # total_impulse is the impulse on the foot (shape a)
+        self._contact_impulse[leg, 1] += j.y
         self._load_next[leg] += abs(j.x * n.x + j.y * n.y) / self._substep_dt
 
     def _make_state(self, force: np.ndarray, on_ground: np.ndarray) -> BodyState:

@@ -17,11 +17,13 @@ class ServoSpec:
     speed_deg_s: float = 600.0
     stall_torque_Nm: float = 2.9
     #: Current at stall torque (above the no-load draw).
-    stall_current_A: float = 1.2
+    stall_current_A: float = 0.5
     #: Current when turning at full speed without load.
     no_load_current_A: float = 0.25
     #: Position loop: commanded speed = gain · error, before the speed limit.
     gain_per_s: float = 50.0
+    #: A load above stall torque back-drives the gears at this speed per N·m of overload.
+    backdrive_deg_s_per_Nm: float = 200.0
 
 
 class Servos:
@@ -29,7 +31,8 @@ class Servos:
 
     Each servo turns towards its target at ``gain · error``, limited to the
     no-load speed reduced linearly by the torque it works against (zero at
-    stall torque). A stuck servo stays where it is and draws stall current.
+    stall torque); a load needing more than stall torque back-drives it. A
+    stuck servo stays where it is and draws stall current.
     """
 
     def __init__(self, initial_deg: np.ndarray, spec: ServoSpec = ServoSpec()) -> None:
@@ -58,6 +61,9 @@ class Servos:
         against = np.where(np.sign(wanted) == np.sign(torque_Nm), np.abs(torque_Nm), 0.0)
         limit = spec.speed_deg_s * np.clip(1.0 - against / spec.stall_torque_Nm, 0.05, 1.0)
         velocity = np.clip(wanted, -limit, limit)
+        # The motor torque a load needs beyond stall torque turns the joint the load's way.
+        overload = np.abs(torque_Nm) - spec.stall_torque_Nm
+        velocity = np.where(overload > 0, -np.sign(torque_Nm) * spec.backdrive_deg_s_per_Nm * overload, velocity)
         velocity[self.stuck] = 0.0
         self.velocity_deg_s = velocity
         self.angle_deg = np.clip(self.angle_deg + velocity * dt, LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])

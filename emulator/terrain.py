@@ -60,8 +60,8 @@ GROUND_MODELS: dict[str, GroundModel] = {
         "loose", friction=0.7, slip_per_speed_s_m=3.0, slip_per_load=0.3, slip_max=0.9,
         sink_rate_m_s=0.05, sink_max_m=0.01,
     ),
-    "rough": GroundModel("rough", friction=0.9, block_height_m=0.03),
-    "vegetated": GroundModel("vegetated", friction=0.8, drag_N_s_m=2.0, stem_height_m=0.05),
+    "rough": GroundModel("rough", friction=0.9, block_height_m=0.01),
+    "vegetated": GroundModel("vegetated", friction=1.0, drag_N_s_m=2.0, stem_height_m=0.05),
 }
 
 
@@ -73,6 +73,7 @@ class Ground:
         self._course = course
         self._seed = seed
         self._chunks: set[int] = set()
+        self._heights: dict[int, np.ndarray] = {}
         #: The GroundModel of each ground shape.
         self.models: dict[pymunk.Shape, GroundModel] = {}
 
@@ -81,6 +82,11 @@ class Ground:
 
     def _cell_heights(self, chunk: int) -> np.ndarray:
         """Heights (20,) float64 m of the cells of a chunk."""
+        if chunk not in self._heights:
+            self._heights[chunk] = self._make_heights(chunk)
+        return self._heights[chunk]
+
+    def _make_heights(self, chunk: int) -> np.ndarray:
         rng = np.random.default_rng([self._seed & 0xFFFFFFFF, chunk & 0xFFFFFFFF])
         unit = rng.random(_CELLS_PER_CHUNK)
         xs = (chunk * _CELLS_PER_CHUNK + np.arange(_CELLS_PER_CHUNK) + 0.5) * CELL_M
