@@ -245,3 +245,14 @@ def test_realtime_run_with_a_model_file_and_real_time_priority(trained, pty_boar
     assert os.sched_getscheduler(0) == policy  # restored after the run
     assert summary.exit_code == EXIT_OK and summary.classifications == 6
     assert summary.group == "rough" and not [w for w in summary.warnings if "priority" in w]
+
+
+def test_camera_without_a_model_records_frames_and_keeps_the_default_gait(trained, pty_board, tmp_path):
+    _, sure = trained
+    folder = _folder(tmp_path, sure["gravel"][:3])
+    capture = tmp_path / "cam.mcap"
+    summary = run_stack(RunConfig(port=pty_board.path, camera=str(folder), clock="lockstep", frame_every=3,
+                                  duration_s=0.5, record=capture))
+    assert summary.camera_frames == 3 and summary.classifications == 0 and summary.c == 0.19
+    topics = read_capture(capture).topics
+    assert topics["/camera/image"] == 3 and topics["/vision/classification"] == 0
