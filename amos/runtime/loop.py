@@ -111,22 +111,15 @@ def _sensors(step: int, r: SensorReading) -> dict[str, Any]:
 class _Run:
     """State of one run; ``run_stack`` builds it, runs ``loop`` and returns ``summary``."""
 
-    def __init__(
-        self,
-        config: RunConfig,
-        link: MBoardLink | None,
-        selector: GaitSelector,
-        recorder: Recorder | None,
-        stop: threading.Event,
-    ) -> None:
+    def __init__(self, config: RunConfig, selector: GaitSelector, stop: threading.Event) -> None:
         self.config = config
         self.selector = selector
-        self.recorder = recorder
+        self.recorder: Recorder | None = None
         self.stop = stop
         self.clock = LockstepClock() if config.clock == "lockstep" else RealtimeClock()
         self.controller = Controller(c=selector.c, walk=config.walk)
         self.watchdog = LinkWatchdog(config.max_link_failures)
-        self.link = link
+        self.link: MBoardLink | None = None
         self.worker: VisionWorker | None = None
         self.step = 0
         self.t_ns = 0
@@ -239,15 +232,12 @@ class _Run:
         if decision is not None:
             self.switch(decision, result)
 
-    def switch(self, decision: GaitDecision, result: VisionResult | None) -> None:
+    def switch(self, decision: GaitDecision, result: VisionResult) -> None:
+        """Record a switch; the summary also gets how long the result waited to be applied."""
         record = decision.to_dict() | {"step": self.step}
         self.write("/gait/decision", record)
-        if result is not None:
-            record |= {
-                "frame": result.frame,
-                "result_age_ms": (time.perf_counter() - result.done_at) * 1e3,
-            }
-        self.switches.append(record)
+        age_ms = (time.perf_counter() - result.done_at) * 1e3
+        self.switches.append(record | {"frame": result.frame, "result_age_ms": age_ms})
 
     # -- the loop ---------------------------------------------------------------------------
 
@@ -331,7 +321,7 @@ def run_stack(
             process = ProcessClassifier(config.model)
             stack.callback(process.close)
             classifier = process
-        run = _Run(config, None, selector, None, stop)
+        run = _Run(config, selector, stop)
         problems = stack.enter_context(loop_scheduling(not run.clock.lockstep, config.rt_priority))
         link = stack.enter_context(MBoardLink(config.port, timeout=config.link_timeout_s, on_bytes=run.on_bytes))
         run.link = link
