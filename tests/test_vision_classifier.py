@@ -17,10 +17,12 @@ from amos.vision import (
     ModelFormatError,
     TerrainClassifier,
     VisionError,
+    augment_blurred,
     build_pipeline,
     load_model,
 )
 from amos.vision.features import SiftFeatures
+from amos.vision.images import Blurred, load_frame, motion_blur
 
 SMALL = {"vocabulary_size": 24, "C": 10.0}
 
@@ -249,3 +251,17 @@ def test_surf_features_plug_in(photos):
     assert model.pipeline_[-2].vocabulary_.shape == (24, 64)
     assert np.mean(model.predict(test_images) == np.array(test_labels)) >= 0.8
     assert model.classify(np.zeros((360, 640), np.uint8)).terrain == UNKNOWN
+
+
+def test_blur_augmentation_adds_one_blurred_copy_per_frame(photos):
+    (images, labels), _ = photos
+    augmented, augmented_labels = augment_blurred(images[:5], labels[:5], 12, seed=0)
+    assert len(augmented) == 10 and list(augmented_labels) == labels[:5] * 2
+    copy = augmented[7]
+    assert isinstance(copy, Blurred) and 4 <= copy.length <= 12
+    blurred = load_frame(copy)
+    assert blurred.shape == images[2].shape
+    # motion blur removes fine gradients: less high-frequency energy than the original
+    assert cv2.Laplacian(blurred, cv2.CV_64F).var() < 0.5 * cv2.Laplacian(images[2], cv2.CV_64F).var()
+    assert augment_blurred(images[:5], labels[:5], 0)[0] == images[:5]
+    assert np.array_equal(motion_blur(images[0], 1), images[0])

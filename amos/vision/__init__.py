@@ -9,6 +9,7 @@ from amos.vision.classifier import (
     PAPER_CONFIG,
     Classification,
     TerrainClassifier,
+    augment_blurred,
     build_pipeline,
     load_model,
 )
@@ -37,6 +38,7 @@ __all__ = [
     "TerrainClassifier",
     "TrainingReport",
     "VisionError",
+    "augment_blurred",
     "block_split",
     "build_pipeline",
     "evaluate",

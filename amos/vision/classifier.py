@@ -23,7 +23,7 @@ from amos.vision.encoding import BagOfWords
 from amos.vision.errors import ModelFormatError, VisionError
 from amos.vision.features import HueHistogram, SiftFeatures, SurfFeatures
 from amos.vision.groups import UNKNOWN, terrain_group
-from amos.vision.images import as_uint8, is_blank
+from amos.vision.images import Blurred, as_uint8, is_blank
 from amos.vision.modelfile import read_model, write_model
 from amos.vision.svm import KERNELS, KernelSvm
 
@@ -39,6 +39,7 @@ PAPER_CONFIG = {
     "contrast_threshold": 0.04,
     "root_sift": False,
     "power": 1.0,
+    "blur_augment": 0,
 }
 
 
@@ -55,7 +56,7 @@ class Classification:
 
 def build_pipeline(
     features: str = "sift",
-    vocabulary_size: int = 200,
+    vocabulary_size: int = 400,
     kernel: str = "chi2",
     C: float = 10.0,
     gamma: float | None = None,
@@ -63,14 +64,20 @@ def build_pipeline(
     max_keypoints: int | None = None,
     contrast_threshold: float = 0.01,
     root_sift: bool = False,
-    hessian_threshold: float = 100.0,
+    hessian_threshold: float = 15.0,
     power: float = 1.0,
     hue_bins: int = 32,
     colour_weight: float = 1.0,
+    blur_augment: int = 0,
     cv_threads: int = 1,
     seed: int = 0,
 ) -> Pipeline:
-    """The unfitted pipeline for one configuration (see :class:`TerrainClassifier`)."""
+    """The unfitted pipeline for one configuration (see :class:`TerrainClassifier`).
+
+    ``blur_augment`` is accepted so that a classifier's ``get_params()`` build
+    its pipeline, but a pipeline cannot add training samples: apply
+    :func:`augment_blurred` to the training set (``TerrainClassifier.fit`` does).
+    """
     if features not in FEATURES:
         raise VisionError(f"unknown features {features!r}; use one of {', '.join(FEATURES)}")
     if kernel not in KERNELS:
@@ -94,6 +101,23 @@ def build_pipeline(
     return Pipeline([("features", union), svm])
 
 
+def augment_blurred(images: list, labels, max_length: int, seed: int = 0) -> tuple[list, np.ndarray]:
+    """Training set plus one motion-blurred copy of each frame (the robot walks).
+
+    Copies are :class:`~amos.vision.images.Blurred` items (blurred when read),
+    over 4..``max_length`` pixels in a random direction; ``max_length`` ≤ 1
+    returns the set unchanged.
+    """
+    labels = np.asarray(labels, dtype=str)
+    if max_length <= 1:
+        return list(images), labels
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(min(4, max_length), max_length + 1, len(images))
+    angles = rng.uniform(0.0, np.pi, len(images))
+    copies = [Blurred(im, int(n), float(a)) for im, n, a in zip(images, lengths, angles)]
+    return list(images) + copies, np.concatenate([labels, labels])
+
+
 def _set_progress(pipeline: Pipeline, on: bool) -> None:
     pipeline.set_params(**{k: on for k in pipeline.get_params() if k.endswith("progress")})
 
@@ -115,6 +139,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
     max_keypoints: strongest kept (None: all); contrast_threshold: SIFT
     detector; root_sift: RootSIFT descriptors; hessian_threshold: SURF;
     power: histogram power normalisation; hue_bins, colour_weight: colour part;
+    blur_augment: train also on one copy of each frame motion-blurred over
+    4..blur_augment pixels in a random direction (0 or 1: off);
     cv_threads: OpenCV, BLAS and OpenMP threads (1 leaves the
     other core to the control loop); seed: k-means and folds.
 
@@ -128,7 +154,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
     def __init__(
         self,
         features: str = "sift",
-        vocabulary_size: int = 200,
+        vocabulary_size: int = 400,
         kernel: str = "chi2",
         C: float = 10.0,
         gamma: float | None = None,
@@ -136,10 +162,11 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         max_keypoints: int | None = None,
         contrast_threshold: float = 0.01,
         root_sift: bool = False,
-        hessian_threshold: float = 100.0,
+        hessian_threshold: float = 15.0,
         power: float = 1.0,
         hue_bins: int = 32,
         colour_weight: float = 1.0,
+        blur_augment: int = 15,
         cv_threads: int = 1,
         seed: int = 0,
     ):
@@ -156,6 +183,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         self.power = power
         self.hue_bins = hue_bins
         self.colour_weight = colour_weight
+        self.blur_augment = blur_augment
         self.cv_threads = cv_threads
         self.seed = seed
 
@@ -166,10 +194,11 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         labels = np.asarray(labels, dtype=str)
         if len(images) != len(labels):
             raise VisionError(f"{len(images)} images but {len(labels)} labels")
+        images, labels = augment_blurred(list(images), labels, self.blur_augment, self.seed)
         pipeline = build_pipeline(**self.get_params())
         _set_progress(pipeline, progress)
         with threadpool_limits(self.cv_threads):
-            pipeline.fit(list(images), labels)
+            pipeline.fit(images, labels)
         _set_progress(pipeline, False)
         self.pipeline_ = pipeline
         self.classes_ = pipeline[-1].classes_

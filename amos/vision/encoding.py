@@ -30,7 +30,7 @@ class BagOfWords(TransformerMixin, BaseEstimator):
 
     def __init__(
         self,
-        vocabulary_size: int = 200,
+        vocabulary_size: int = 400,
         max_descriptors: int = 100_000,
         power: float = 1.0,
         seed: int = 0,

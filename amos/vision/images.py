@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -71,8 +72,30 @@ def read_image(path: str | Path) -> np.ndarray:
     return image
 
 
-def load_frame(item: np.ndarray | str | Path) -> np.ndarray:
-    """An element of a pipeline's X (an array, or a path read on demand) as a frame."""
+def motion_blur(image: np.ndarray, length: int, angle: float = 0.0) -> np.ndarray:
+    """Linear motion blur over ``length`` pixels in direction ``angle`` (radians, 0 = horizontal)."""
+    if length <= 1:
+        return image
+    kernel = np.zeros((length, length), np.float32)
+    centre = (length - 1) / 2.0
+    for t in np.linspace(-centre, centre, 4 * length):
+        kernel[int(round(centre + t * np.sin(angle))), int(round(centre + t * np.cos(angle)))] = 1.0
+    return cv2.filter2D(image, -1, kernel / kernel.sum(), borderType=cv2.BORDER_REFLECT)
+
+
+@dataclass(frozen=True)
+class Blurred:
+    """A training frame seen through motion blur, read and blurred on demand (keeps memory low)."""
+
+    source: np.ndarray | str | Path
+    length: int
+    angle: float
+
+
+def load_frame(item: np.ndarray | str | Path | Blurred) -> np.ndarray:
+    """An element of a pipeline's X (an array, a path read on demand, or :class:`Blurred`) as a frame."""
+    if isinstance(item, Blurred):
+        return motion_blur(load_frame(item.source), item.length, item.angle)
     if isinstance(item, (str, Path)):
         return read_image(item)
     return as_uint8(item)
