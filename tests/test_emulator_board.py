@@ -302,3 +302,13 @@ def test_golden_sensor_replies_match_test_side_decoding(fixtures_dir):
         raw = bytes.fromhex(vec["reply_hex"])
         assert np.allclose(ref_foot(raw), vec["foot"], atol=1e-6), vec["name"]
         assert abs(ref_current(raw) - vec["current_A"]) < 1e-6, vec["name"]
+
+
+@settings(max_examples=100, deadline=None)
+@given(force=st.lists(st.floats(-50, 500, allow_nan=False), min_size=6, max_size=6),
+       current=st.floats(-1e4, 1e4, allow_nan=False), pitch=st.floats(-180, 180, allow_nan=False),
+       step=st.integers(0, 10**9))
+def test_any_state_encodes_to_a_valid_reply(force, current, pitch, step):
+    channels = SensorEncoder(seed=2).encode(_reading(force, current, pitch, step))
+    reply = BoardProtocol().reply(channels)
+    assert len(reply) == 33 and reply.index(0) == 32  # the sync byte is the only zero

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -40,7 +41,7 @@ def reply_feet(reply: bytes) -> np.ndarray:
 class Emulator:
     """`python -m emulator` as a subprocess; parses its start-up lines."""
 
-    def __init__(self, tmp_path: Path, *args: str, wire_time: bool = False) -> None:
+    def __init__(self, tmp_path: Path, *args: str, wire_time: bool = False, connect: bool = True) -> None:
         self.link = tmp_path / "ttyAMOS"
         self.truth_path = tmp_path / "truth.jsonl"
         cmd = [sys.executable, "-m", "emulator", "--link", str(self.link), "--truth", str(self.truth_path),
@@ -55,7 +56,7 @@ class Emulator:
                 break
             key, _, value = line.strip().partition(" ")
             self.lines[key] = value
-        self.port = serial.Serial(self.lines["link"], 57600, timeout=2)
+        self.port = serial.Serial(self.lines["link"], 57600, timeout=2) if connect else None
 
     def exchange(self, frame: bytes | None = None) -> bytes:
         self.port.write((frame or b"") + REQUEST)
@@ -65,7 +66,8 @@ class Emulator:
         return [json.loads(line) for line in self.truth_path.read_text().splitlines()]
 
     def stop(self, sig: int = signal.SIGTERM) -> tuple[int, str, str]:
-        self.port.close()
+        if self.port is not None:
+            self.port.close()
         self.proc.send_signal(sig)
         out, err = self.proc.communicate(timeout=10)
         return self.proc.returncode, out, err
@@ -369,3 +371,24 @@ def test_disconnect_makes_the_port_vanish(emulator):
     assert len(emu.truth()) == 9  # 9 · 0.0372 s ≥ 0.3 s
     code, out, _ = emu.stop()
     assert code == 0 and out.strip() == "stopped 9"
+
+
+def test_raw_os_open_client_and_control_characters(emulator):
+    """Bytes a cooked tty would eat or rewrite (CR, ^C, XON/XOFF, ^D, DEL) reach the board intact."""
+    from emulator.wiring import PORTS, bytes_to_degrees
+
+    emu = emulator(connect=False)  # no pyserial: the tty settings are the board's own
+    ports = bytearray(commands_to_ports(degrees_to_command(STAND_DEG)))
+    for motor, value in zip(("TR0", "TL0", "TR1", "TL1", "FL1", "BJ"), (0x0D, 0x0A, 0x11, 0x13, 0x7F, 0x03)):
+        ports[PORTS[MOTOR_NAMES.index(motor)] - 1] = value
+    fd = os.open(emu.lines["link"], os.O_RDWR | os.O_NOCTTY)
+    try:
+        os.write(fd, b"\x01" + bytes(ports) + b"\x00" + REQUEST)
+        reply = b""
+        while len(reply) < 33 and select.select([fd], [], [], 2.0)[0]:
+            reply += os.read(fd, 33 - len(reply))
+    finally:
+        os.close(fd)
+    assert len(reply) == 33 and reply[-1] == 0
+    assert np.allclose(emu.truth()[-1]["command_deg"], bytes_to_degrees(bytes(ports)), atol=1e-5)
+    assert emu.proc.poll() is None
