@@ -16,7 +16,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from amos.vision import PAPER_CONFIG, block_split, load_image_folder, run_config
-from amos.vision.images import read_image
+from amos.vision.images import motion_blur, read_image
 
 DEFAULT = {"features": "sift"}
 PAPER = dict(PAPER_CONFIG)
@@ -25,11 +25,9 @@ TERRAIN_SPLIT = {"n_blocks": 5, "test_blocks": 1, "gap": 5, "seed": 0}
 OBJECTS_SPLIT = {"n_blocks": 10, "test_blocks": 6, "gap": 0, "seed": 0, "train_per_class": 30}
 
 
-def motion_blur(image: np.ndarray, length: int = 10) -> np.ndarray:
-    """Horizontal motion blur over ``length`` pixels."""
-    kernel = np.zeros((length, length), np.float32)
-    kernel[length // 2, :] = 1.0 / length
-    return cv2.filter2D(image, -1, kernel)
+def blur10(image: np.ndarray) -> np.ndarray:
+    """Horizontal motion blur over 10 pixels (the robot walking forward, camera sideways)."""
+    return motion_blur(image, 10, 0.0)
 
 
 CASES = [
@@ -39,11 +37,17 @@ CASES = [
     ("terrain-39-surf", "terrain", {"train_per_class": 39}, {"features": "surf"}, None),
     ("terrain-39-hue", "terrain", {"train_per_class": 39}, {"features": "hue"}, None),
     ("terrain-39-sift+hue", "terrain", {"train_per_class": 39}, {"features": "sift+hue"}, None),
-    ("terrain-39-sift-blur10", "terrain", {"train_per_class": 39}, DEFAULT, motion_blur),
+    ("terrain-39-sift-noaug", "terrain", {"train_per_class": 39}, {"features": "sift", "blur_augment": 0}, None),
+    ("terrain-39-sift-blur10", "terrain", {"train_per_class": 39}, DEFAULT, blur10),
+    ("terrain-39-sift+hue-blur10", "terrain", {"train_per_class": 39}, {"features": "sift+hue"}, blur10),
+    ("terrain-39-sift-noaug-blur10", "terrain", {"train_per_class": 39}, {"features": "sift", "blur_augment": 0}, blur10),
+    ("terrain-39-sift-paper-blur10", "terrain", {"train_per_class": 39}, PAPER, blur10),
+    ("terrain-39-surf-blur10", "terrain", {"train_per_class": 39}, {"features": "surf"}, blur10),
     ("terrain-all-sift", "terrain", {}, DEFAULT, None),
     ("terrain-all-sift+hue", "terrain", {}, {"features": "sift+hue"}, None),
     ("terrain-all-sift-paper", "terrain", {}, PAPER, None),
-    ("terrain-all-sift-blur10", "terrain", {}, DEFAULT, motion_blur),
+    ("terrain-all-sift-blur10", "terrain", {}, DEFAULT, blur10),
+    ("terrain-all-sift+hue-blur10", "terrain", {}, {"features": "sift+hue"}, blur10),
     ("objects-30-sift", "caltech20", {}, DEFAULT, None),
     ("objects-30-sift-paper", "caltech20", {}, PAPER, None),
     ("objects-30-surf", "caltech20", {}, {"features": "surf"}, None),

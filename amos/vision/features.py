@@ -75,7 +75,7 @@ class SurfFeatures(_Extractor):
         self,
         max_side: int | None = 320,
         max_keypoints: int | None = None,
-        hessian_threshold: float = 15.0,
+        hessian_threshold: float = 2.0,
         upright: bool = False,
         cv_threads: int = 1,
         progress: bool = False,
