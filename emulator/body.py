@@ -288,7 +288,7 @@ class Robot:
         foot_shape, ground_shape = arbiter.shapes
         leg = self._leg_of[foot_shape]
         model: GroundModel = self._ground.models[ground_shape]
-        if model.slip_max > 0:
+        if model.slip_max > 0 and abs(arbiter.normal.y) > 0.7:  # slip on top faces, not on block sides
             load = self._load_N[leg] / (TOTAL_MASS_KG * GRAVITY)
             stroke = self._stroke_m_s[leg]
             slip = min(model.slip_max, model.slip_per_speed_s_m * abs(stroke) + model.slip_per_load * load)

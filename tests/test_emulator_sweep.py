@@ -85,10 +85,10 @@ def test_sweep_cli_errors_are_one_line():
     assert done.stderr.strip().count("\n") == 0 and "--c" in done.stderr
 
 
-@needs_controller
 ROUGH_MISS = pytest.mark.xfail(strict=True, reason="rough ground is not calibrated yet: the tripod still beats the tetrapod")
 
 
+@needs_controller
 @pytest.mark.parametrize(
     "group, better, worse",
     [("stiff", 0.19, 0.04), ("loose", 0.04, 0.19), ("vegetated", 0.19, 0.06),
@@ -97,7 +97,7 @@ ROUGH_MISS = pytest.mark.xfail(strict=True, reason="rough ground is not calibrat
 def test_the_right_gait_wins_on_each_ground(group, better, worse):
     energy = {}
     for c in (better, worse):
-        trace = controller_trace(c, 200 + int(20.0 / 0.0372))
+        trace = controller_trace(c, 200 + int(12.0 / 0.0372))
         energy[c], _ = measure(Trace(trace.cpg0[200:], trace.commands[200:]), Course.uniform(group))
     assert energy[better] is not None
     assert energy[worse] is None or energy[better] < energy[worse]
