@@ -91,6 +91,7 @@ def main() -> int:
         ("wire time, 100-byte request buffer", True, True, 100),
     ]
     results = []
+    load_before = os.getloadavg()[0]
     for name, wire, truth, buf in cases:
         runs = [run_once(args.steps if not wire else args.steps // 4, wire, truth, buf)
                 for _ in range(args.repeats)]
@@ -100,8 +101,9 @@ def main() -> int:
                          "x_real_time": round(med * PERIOD_S, 2),
                          "emulator_cpu_ms_per_step": round(statistics.median(c for _, c in runs), 3),
                          "runs_steps_per_s": [round(r, 1) for r in rates]})
+    load = f"load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after"
     if args.json:
-        print(json.dumps(results, indent=1))
+        print(json.dumps({"load": load, "results": results}, indent=1))
     else:
         print("| case | median steps/s | × real time | emulator CPU ms/step | runs (steps/s) |")
         print("|---|---|---|---|---|")
@@ -109,6 +111,7 @@ def main() -> int:
             runs = ", ".join(f"{v:.0f}" for v in r["runs_steps_per_s"])
             print(f"| {r['case']} | {r['median_steps_per_s']:.0f} | {r['x_real_time']:.1f} "
                   f"| {r['emulator_cpu_ms_per_step']:.2f} | {runs} |")
+        print(f"\n{load}")
     return 0
 
 
