@@ -71,7 +71,7 @@ def run_case(data: Path, set_name: str, split_overrides: dict, params: dict, tra
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
     parser.add_argument("--only", default="", help="comma-separated case names")
     args = parser.parse_args()
     only = set(filter(None, args.only.split(",")))

@@ -43,7 +43,7 @@ class SiftFeatures(_Extractor):
         self,
         max_side: int | None = 320,
         max_keypoints: int | None = None,
-        contrast_threshold: float = 0.04,
+        contrast_threshold: float = 0.01,
         root: bool = False,
         cv_threads: int = 1,
         progress: bool = False,
