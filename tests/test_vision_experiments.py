@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -18,15 +17,14 @@ from amos.vision.experiments import (
     CSV_FILES,
     QUICK_PLAN,
     FeatureCache,
-    Frame,
     configurations,
     fit_cached,
-    motion_blur,
     object_split,
     read_csv,
     uncache,
 )
 from amos.vision.features import SiftFeatures
+from amos.vision.images import Blurred
 
 TEXTURES = {"brick": skdata.brick, "grass": skdata.grass, "gravel": skdata.gravel}
 
@@ -57,9 +55,9 @@ def quick_run(textures: Path, tmp_path_factory) -> tuple[Path, int]:
     return out, code
 
 
-def _frames(folder: Path) -> tuple[list[Frame], list[str]]:
+def _frames(folder: Path) -> tuple[list[str], list[str]]:
     paths = sorted(folder.glob("*/*.png"))
-    return [Frame(str(p)) for p in paths], [p.parent.name for p in paths]
+    return [str(p) for p in paths], [p.parent.name for p in paths]
 
 
 def test_quick_run_writes_every_figure_csv_and_report(quick_run):
@@ -120,14 +118,16 @@ def test_cached_pipeline_predicts_like_the_classifier(textures):
     train = list(range(0, len(frames), 3))
     test = [i for i in range(len(frames)) if i not in train]
     params = {**configurations(vocabulary_size=20)["default"]}
+    assert params["blur_augment"] > 1  # the default trains on blurred copies too: fit_cached must as well
     cache = FeatureCache()
     cached = fit_cached(params, [frames[i] for i in train], [labels[i] for i in train], cache)
-    direct = TerrainClassifier(**params).fit([frames[i].path for i in train], [labels[i] for i in train])
-    assert list(cached.predict([frames[i] for i in test])) == list(direct.predict([frames[i].path for i in test]))
+    assert len(cache) == 2 * len(train)  # each training frame and its blurred copy
+    direct = TerrainClassifier(**params).fit([frames[i] for i in train], [labels[i] for i in train])
+    assert list(cached.predict([frames[i] for i in test])) == list(direct.predict([frames[i] for i in test]))
     n = len(cache)
     cached.predict([frames[i] for i in test])
     assert len(cache) == n  # nothing extracted twice
-    image = cv2.imread(frames[test[0]].path)
+    image = cv2.imread(frames[test[0]])
     assert uncache(cached).classify(image).terrain == direct.classify(image).terrain
 
 
@@ -137,23 +137,9 @@ def test_feature_cache_keys_on_extractor_settings_and_blur(textures):
     sharp, _ = cache.get(SiftFeatures(), frame)
     again, _ = cache.get(SiftFeatures(cv_threads=2), frame)
     assert again is sharp and len(cache) == 1
-    cache.get(SiftFeatures(contrast_threshold=0.01), frame)
-    blurred, _ = cache.get(SiftFeatures(), replace(frame, blur=10))
+    cache.get(SiftFeatures(contrast_threshold=0.02), frame)
+    blurred, _ = cache.get(SiftFeatures(), Blurred(frame, 10, np.pi / 2))
     assert len(cache) == 3 and len(blurred) < len(sharp)
-
-
-def test_motion_blur_is_linear_along_its_direction():
-    rng = np.random.default_rng(0)
-    image = rng.integers(0, 256, (40, 40), dtype=np.uint8)
-    assert motion_blur(image, 1) is image
-    vertical = motion_blur(image, 9, 90.0)
-    assert vertical.shape == image.shape and vertical.dtype == np.uint8
-    assert vertical.std() < image.std() * 0.6
-    column = image.astype(float)[16:25, 20].mean()
-    assert abs(float(vertical[20, 20]) - column) <= 1.5  # the mean of the 9 pixels above and below
-    stripes = np.tile(np.array([0, 255] * 20, np.uint8), (40, 1))  # vertical stripes
-    assert np.array_equal(motion_blur(stripes, 9, 90.0), stripes)  # blur along them changes nothing
-    assert motion_blur(stripes, 9, 0.0).std() < 40
 
 
 def test_object_split_trains_on_one_contiguous_block_per_class():

@@ -87,7 +87,7 @@ def _accuracy_plot(stats: dict, configs: dict, xlabel: str, title: str, path: Pa
     ax.set_ylabel("test accuracy")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="best")
     _save(fig, path)
 
 
@@ -235,6 +235,58 @@ def _times(rows: list[dict]) -> dict[tuple[str, str], tuple[float, float]]:
     return {k: (float(np.median([s for s, _ in v])), float(np.median([n for _, n in v]))) for k, v in groups.items()}
 
 
+def _observations(configs: dict, n39: int, classes: dict, training: dict, blur: dict, times: dict, confusions: dict) -> str:
+    """Bullet points that hold the measured numbers against each of the paper's statements."""
+
+    def mean(stats: dict, name: str, x) -> float | None:
+        value = stats.get(name, {}).get(x)
+        return None if value is None else value[0]
+
+    def pts(value: float) -> str:
+        return f"{100 * value:.1f} %"
+
+    lines = []
+    counts = sorted({x for xs in classes.values() for x in xs})
+    blurs = sorted({x for xs in blur.values() for x in xs})
+    for title, stats, x in (("Terrain", training, n39), ("Objects", classes, counts[-1] if counts else None)):
+        sift, surf, hue = (mean(stats, n, x) for n in ("sift", "surf", "hue"))
+        if None not in (sift, surf, hue):
+            verdict = "below both keypoint features" if hue < min(sift, surf) else "not below both keypoint features"
+            lines.append(f"{title}: SIFT {pts(sift)}, SURF {pts(surf)}, colour {pts(hue)}; colour is {verdict}.")
+    if len(counts) > 1:
+        falls = [n for n in configs if (mean(classes, n, counts[0]) or 0) > (mean(classes, n, counts[-1]) or 0)]
+        lines.append(f"Accuracy falls from {counts[0]} to {counts[-1]} classes for {len(falls)} of {len(configs)} configurations ({', '.join(falls) or 'none'}).")
+    for dataset in ("terrain", "objects"):
+        if (dataset, "sift") in times and (dataset, "surf") in times:
+            (t_sift, k_sift), (t_surf, k_surf) = times[(dataset, "sift")], times[(dataset, "surf")]
+            lines.append(
+                f"Speed, {dataset}: SURF takes {t_surf / t_sift:.2f}x SIFT's median time per frame "
+                f"({1000 * t_surf:.0f} vs {1000 * t_sift:.0f} ms) and finds {k_surf:.0f} vs {k_sift:.0f} keypoints (medians)."
+            )
+    if len(blurs) > 1:
+        top = blurs[-1]
+        drops = {n: mean(blur, n, 0) - mean(blur, n, top) for n in configs if mean(blur, n, 0) is not None and mean(blur, n, top) is not None}
+        if "sift" in drops and "surf" in drops:
+            sift, surf = mean(blur, "sift", top), mean(blur, "surf", top)
+            others = ", ".join(f"{_label(n, configs)} {100 * d:.1f}" for n, d in drops.items() if n not in ("sift", "surf"))
+            lines.append(
+                f"Blur {top} px: SIFT {pts(sift)}, SURF {pts(surf)} on blurred frames, so SIFT is "
+                f"{'better' if sift > surf else 'not better'} there; drops from sharp: SIFT {100 * drops['sift']:.1f} points, "
+                f"SURF {100 * drops['surf']:.1f}{', ' + others if others else ''}."
+            )
+    for name, (columns, matrix) in confusions.items():
+        unknown = int(matrix[:, len(matrix) :].sum())
+        if unknown:
+            lines.append(f"{_label(name, configs)} finds no keypoints in {unknown} of {int(matrix.sum())} held-out terrain frames (Fig. 9), which count as wrong.")
+    d_ter, s_ter = mean(training, DEFAULT, n39), mean(training, "sift", n39)
+    if d_ter is not None and s_ter is not None:
+        d_obj = mean(classes, DEFAULT, counts[-1]) if counts else None
+        s_obj = mean(classes, "sift", counts[-1]) if counts else None
+        objects = f", objects {pts(s_obj)} → {pts(d_obj)}" if d_obj is not None and s_obj is not None else ""
+        lines.append(f"The default configuration against the paper's SIFT: terrain {pts(s_ter)} → {pts(d_ter)}{objects}.")
+    return "".join(f"- {line}\n" for line in lines)
+
+
 def _report(run: dict, rows: dict, classes: dict, training: dict, blur: dict, confusions: dict) -> str:
     configs, plan = run["configs"], run["plan"]
     names = list(configs)
@@ -310,6 +362,7 @@ def _report(run: dict, rows: dict, classes: dict, training: dict, blur: dict, co
     paper_params = run["paper_config"]
     default_params = configs[DEFAULT]
     differs = {k: v for k, v in default_params.items() if configs["sift"].get(k) != v and k not in ("seed",)}
+    inherited = ", ".join(f"`{k}={configs['sift'][k]}`" for k in ("vocabulary_size", "C", "hessian_threshold") if k in configs["sift"])
     data = run["datasets"]
     minutes = run["seconds"] / 60.0
     return f"""# Vision experiments: the paper's Figs. 4, 6, 7, 8, 9 and motion blur
@@ -317,7 +370,8 @@ def _report(run: dict, rows: dict, classes: dict, training: dict, blur: dict, co
 Reproduces the vision figures of Zenker et al., "Visual Terrain Classification for
 Selecting Energy Efficient Gaits of a Hexapod Robot" (IEEE AIM 2013), section II, for
 SIFT, SURF and the colour baseline (hue histogram), each in the paper's configuration
-(`PAPER_CONFIG` = `{json.dumps(paper_params)}` with the feature type swapped), and for the
+(`PAPER_CONFIG` = `{json.dumps(paper_params)}` with the feature type swapped; the parameters
+the paper does not fix are the project's defaults: {inherited}), and for the
 project's default configuration ("default": `TerrainClassifier()` as of this run; it
 differs from the paper's SIFT configuration in `{json.dumps(differs)}`).
 
@@ -337,6 +391,7 @@ differs from the paper's SIFT configuration in `{json.dumps(differs)}`).
 ## Paper beside ours
 
 {summary}
+{_observations(configs, n39, classes, training, blur, times, confusions)}
 The paper's terrain set differs from ours: 8 classes, ≥ 80 images each at 640x360 taken
 standing still, against 7 classes of 224x224 frames from a moving ground robot (some
 blurred). Its object benchmark is 20 Caltech-256 classes; ours 20 Caltech-101 classes.

@@ -28,12 +28,12 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
-from amos.vision.classifier import PAPER_CONFIG, TerrainClassifier, build_pipeline
+from amos.vision.classifier import PAPER_CONFIG, TerrainClassifier, augment_blurred, build_pipeline
 from amos.vision.data import Split, block_split, load_image_folder
 from amos.vision.errors import VisionError
 from amos.vision.features import HueHistogram, SiftFeatures, SurfFeatures
 from amos.vision.groups import UNKNOWN
-from amos.vision.images import load_frame
+from amos.vision.images import Blurred, load_frame
 from amos.vision.training import evaluate
 
 log = logging.getLogger(__name__)
@@ -42,8 +42,9 @@ log = logging.getLogger(__name__)
 PAPER_FEATURES = ("sift", "surf", "hue")
 #: Name of the project's default configuration in the results.
 DEFAULT = "default"
-#: Motion-blur direction: the ground moves along the image's vertical axis while the robot walks.
-BLUR_ANGLE_DEG = 90.0
+#: Motion-blur direction of the blurred test frames (radians): the ground moves along the
+#: image's vertical axis while the robot walks.
+BLUR_ANGLE = np.pi / 2
 
 _EXTRACTORS = (SiftFeatures, SurfFeatures, HueHistogram)
 _LOCAL = (SiftFeatures, SurfFeatures)
@@ -84,27 +85,12 @@ QUICK_PLAN = ExperimentPlan(
 )
 
 
-@dataclass(frozen=True)
-class Frame:
-    """One experiment input: an image file, blurred with a linear kernel of ``blur`` pixels (0: sharp)."""
-
-    path: str
-    blur: int = 0
-
-
-def motion_blur(image: np.ndarray, length: int, angle_deg: float = BLUR_ANGLE_DEG) -> np.ndarray:
-    """uint8 image (H, W[, 3]) averaged along a line of ``length`` pixels at ``angle_deg`` (0: horizontal)."""
-    if length <= 1:
-        return image
-    kernel = np.zeros((length, length), np.float32)
-    kernel[(length - 1) // 2, :] = 1.0
-    centre = ((length - 1) / 2.0, (length - 1) / 2.0)
-    kernel = cv2.warpAffine(kernel, cv2.getRotationMatrix2D(centre, angle_deg, 1.0), (length, length))
-    return cv2.filter2D(image, -1, kernel / kernel.sum(), borderType=cv2.BORDER_REFLECT)
+#: An experiment input: an image path (str), or :class:`~amos.vision.images.Blurred` of one.
+Item = str | Blurred
 
 
 class FeatureCache:
-    """Extractor outputs per (extractor configuration, frame), each computed once, with its time in seconds."""
+    """Extractor outputs per (extractor configuration, item), each computed once, with its time in seconds."""
 
     def __init__(self) -> None:
         self._store: dict[tuple, tuple[np.ndarray, float]] = {}
@@ -117,13 +103,11 @@ class FeatureCache:
         params = extractor.get_params()
         return (type(extractor).__name__, tuple(sorted((k, v) for k, v in params.items() if k not in ("progress", "cv_threads"))))
 
-    def get(self, extractor, frame: Frame) -> tuple[np.ndarray, float]:
-        """``extractor.extract`` of the (blurred) frame, and how long it took."""
-        key = (self.key(extractor), frame)
+    def get(self, extractor, item: Item) -> tuple[np.ndarray, float]:
+        """``extractor.extract`` of the (blurred) image, and how long it took."""
+        key = (self.key(extractor), item)
         if key not in self._store:
-            image = load_frame(frame.path)
-            if frame.blur:
-                image = motion_blur(image, frame.blur)
+            image = load_frame(item)
             start = time.perf_counter()
             out = extractor.extract(image)
             self._store[key] = (out, time.perf_counter() - start)
@@ -131,7 +115,7 @@ class FeatureCache:
 
 
 class CachedExtractor(TransformerMixin, BaseEstimator):
-    """A feature step that takes :class:`Frame` items and answers from a :class:`FeatureCache`."""
+    """A feature step that takes items (paths, :class:`Blurred`) and answers from a :class:`FeatureCache`."""
 
     def __init__(self, extractor=None, cache: FeatureCache | None = None):
         self.extractor = extractor
@@ -144,7 +128,7 @@ class CachedExtractor(TransformerMixin, BaseEstimator):
         return True  # stateless, like the extractors it wraps
 
     def transform(self, X):
-        out = [self.cache.get(self.extractor, frame)[0] for frame in X]
+        out = [self.cache.get(self.extractor, item)[0] for item in X]
         if isinstance(self.extractor, HueHistogram):
             return np.vstack(out) if out else np.zeros((0, self.extractor.bins + 1))
         return out
@@ -157,15 +141,17 @@ def _swap(pipeline, wrap) -> None:
     pipeline.set_params(**{k: wrap(v) for k, v in outer.items()})
 
 
-def fit_cached(params: dict, frames: list[Frame], labels: list[str], cache: FeatureCache) -> TerrainClassifier:
-    """A :class:`TerrainClassifier` fitted on frames whose features come from ``cache``.
+def fit_cached(params: dict, items: list[Item], labels: list[str], cache: FeatureCache) -> TerrainClassifier:
+    """A :class:`TerrainClassifier` fitted as its ``fit`` does (blur augmentation included),
+    with features from ``cache``.
 
-    It predicts on :class:`Frame` lists; :func:`uncache` turns it into an
-    ordinary classifier of camera frames.
+    It predicts on item lists; :func:`uncache` turns it into an ordinary
+    classifier of camera frames.
     """
+    items, labels = augment_blurred(list(items), labels, params.get("blur_augment", 0), params.get("seed", 0))
     pipeline = build_pipeline(**params)
     _swap(pipeline, lambda e: CachedExtractor(e, cache))
-    pipeline.fit(list(frames), np.asarray(labels, dtype=str))
+    pipeline.fit(items, labels)
     model = TerrainClassifier(**params)
     model.pipeline_ = pipeline
     model.classes_ = pipeline[-1].classes_
@@ -209,11 +195,11 @@ class Dataset:
 
     name: str
     root: str
-    frames: tuple[Frame, ...]
+    frames: tuple[str, ...]  # image paths
     labels: tuple[str, ...]
     classes: tuple[str, ...]
 
-    def subset(self, indices) -> tuple[list[Frame], list[str]]:
+    def subset(self, indices) -> tuple[list[str], list[str]]:
         return [self.frames[i] for i in indices], [self.labels[i] for i in indices]
 
 
@@ -224,7 +210,7 @@ def load_dataset(name: str, root: str | Path, max_per_class: int | None = None) 
     for path, label in zip(folder.paths, folder.labels):
         seen[label] = seen.get(label, 0) + 1
         if max_per_class is None or seen[label] <= max_per_class:
-            frames.append(Frame(str(path)))
+            frames.append(str(path))
             labels.append(label)
     if len(folder.classes) < 2:
         raise VisionError(f"{root} has one class ({folder.classes[0]}); experiments need at least two")
@@ -281,7 +267,7 @@ class _Runner:
         model = fit_cached(params, *data.subset(split.train), self.cache)
         return model, evaluate(model, *data.subset(split.test))
 
-    def classes(self, objects: Dataset) -> tuple[list[dict], dict[str, TerrainClassifier], list[Frame]]:
+    def classes(self, objects: Dataset) -> tuple[list[dict], dict[str, TerrainClassifier], list[str]]:
         """Fig. 4: accuracy against the number of object classes (nested seeded class subsets).
 
         Also returns the models of the largest count (first repeat) and their test frames.
@@ -348,7 +334,7 @@ class _Runner:
                 ev = sharp
             else:
                 frames, labels = terrain.subset(split.test)
-                ev = evaluate(model, [replace(f, blur=length) for f in frames], labels)
+                ev = evaluate(model, [Blurred(f, length, BLUR_ANGLE) for f in frames], labels)
             rows.append(self._row(name, blur_px=length, repeat=repeat, n_test=ev.n, accuracy=ev.accuracy))
         return rows
 
@@ -366,7 +352,7 @@ class _Runner:
                 )
         return rows
 
-    def timing(self, data: Dataset, models: dict[str, TerrainClassifier], test_frames: list[Frame]) -> list[dict]:
+    def timing(self, data: Dataset, models: dict[str, TerrainClassifier], test_frames: list[str]) -> list[dict]:
         """Fig. 8: end-to-end ``classify`` time of single frames against their keypoints."""
         chosen = [test_frames[i] for i in np.unique(np.linspace(0, len(test_frames) - 1, self.plan.timing_images).round().astype(int))]
         rows = []
@@ -374,13 +360,13 @@ class _Runner:
             extractor = local_extractor(self.configs[name])
             classifier = uncache(model)
             for frame in tqdm(chosen, desc=f"Fig. 8 {name} {data.name}", disable=not self.progress):
-                image = load_frame(frame.path)
+                image = load_frame(frame)
                 keypoints = len(self.cache.get(extractor, frame)[0]) if extractor is not None else 0
                 classifier.classify(image)  # warm caches of this frame size
                 start = time.perf_counter()
                 classifier.classify(image)
                 seconds = time.perf_counter() - start
-                rows.append(self._row(name, dataset=data.name, image=Path(frame.path).name, keypoints=keypoints, seconds=seconds))
+                rows.append(self._row(name, dataset=data.name, image=Path(frame).name, keypoints=keypoints, seconds=seconds))
         return rows
 
     def _confusion_rows(self, name: str, ev) -> list[dict]:
