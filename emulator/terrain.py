@@ -30,6 +30,8 @@ GROUND_TYPE = 2
 #: Width of the ground's cells (blocks on rough ground).
 CELL_M = 0.05
 _CELLS_PER_CHUNK = 20  # 1 m chunks
+#: Friction of block sides: stones are rounded, so a foot pushed against one slides up it.
+SIDE_FRICTION = 0.2
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,7 @@ class Ground:
             self.models[top] = models[start]
             shapes.append(top)
             start = i
+        faces = 0
         for i in range(_CELLS_PER_CHUNK):
             left = before if i == 0 else heights[i - 1]
             if left != heights[i]:
@@ -128,7 +131,10 @@ class Ground:
                 face = pymunk.Segment(body, (x, float(left)), (x, float(heights[i])), 0.002)
                 self.models[face] = models[i] if heights[i] > left else models[i - 1] if i else self.model_at(x - 1e-6)
                 shapes.append(face)
+                faces += 1
         for shape in shapes:
             shape.collision_type = GROUND_TYPE
             shape.friction = self.models[shape].friction
+        for shape in shapes[len(shapes) - faces:]:
+            shape.friction = SIDE_FRICTION
         self._space.add(*shapes)
