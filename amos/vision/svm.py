@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 from scipy.optimize import minimize
+from sklearn.metrics.pairwise import chi2_kernel
 from sklearn.model_selection import StratifiedKFold
 from sklearn.svm import SVC
 from tqdm.auto import tqdm
@@ -25,18 +26,14 @@ KERNELS = ("rbf", "chi2")
 
 
 def kernel_matrix(kernel: str, gamma: float, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """float64 (n_X, n_Y): exp(-gamma·‖x-y‖²) or exp(-gamma·Σ (x-y)²/(x+y))."""
+    """float64 (n_X, n_Y): exp(-gamma·‖x-y‖²) or exp(-gamma·Σ (x-y)²/(x+y)) (0/0 terms count 0)."""
     if kernel == "rbf":
         d = np.einsum("ij,ij->i", X, X)[:, None] + np.einsum("ij,ij->i", Y, Y)[None, :] - 2.0 * (X @ Y.T)
         return np.exp(-gamma * np.maximum(d, 0.0))
     if kernel == "chi2":
-        d = np.zeros((len(X), len(Y)))
-        for start in range(0, len(X), 64):
-            x = X[start : start + 64, None, :]
-            s = x + Y[None, :, :]
-            diff = (x - Y[None, :, :]) ** 2
-            d[start : start + 64] = np.sum(np.divide(diff, s, out=np.zeros_like(s), where=s > 0), axis=2)
-        return np.exp(-gamma * d)
+        if (X < 0).any() or (Y < 0).any():
+            raise VisionError("the chi2 kernel needs non-negative features (histograms)")
+        return chi2_kernel(X, Y, gamma=gamma)
     raise VisionError(f"unknown kernel {kernel!r}; use one of {', '.join(KERNELS)}")
 
 
