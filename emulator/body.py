@@ -140,7 +140,7 @@ class Robot:
         self._ground = Ground(self._space, course, seed)
         self._ground.ensure(-1.0, 2.0)
 
-        feet, jac = leg_kinematics(self._servos.angle_deg)
+        feet, _ = leg_kinematics(self._servos.angle_deg)
         stand_z = self._ground.height_at(0.0) - feet[:, 1].min() + FOOT_RADIUS_M + 0.002
         torso = pymunk.Body(TORSO_MASS_KG, pymunk.moment_for_box(TORSO_MASS_KG, (TORSO_LENGTH_M, TORSO_HEIGHT_M)))
         torso.position = (0.0, stand_z)
@@ -175,21 +175,16 @@ class Robot:
             self._leg_of[shape] = leg
         self._space.on_collision(FOOT_TYPE, GROUND_TYPE, pre_solve=self._pre_solve, post_solve=self._post_solve)
 
-        self._jac = jac
         self._torque = np.zeros(len(MOTOR_NAMES))
         self._contact_impulse = np.zeros((6, 2))  # world frame, on the foot, this substep
         self._load_N = np.zeros(6)  # normal force per foot, previous substep
         self._load_next = np.zeros(6)  # normal force per foot, this substep
         self._drag_force = np.zeros((6, 2))  # world frame, on the foot
-        self._sink_m = np.zeros(6)
         self._stroke_m_s = np.zeros(6)  # foot x speed relative to the torso
         self._substep_dt = MAX_SUBSTEP_S
         self._t = 0.0
         self._energy = 0.0
         self._current = IDLE_CURRENT_A
-        self._force_sum = np.zeros(6)
-        self._touch_steps = np.zeros(6, dtype=int)
-        self._substeps = 0
         self._history: collections.deque[tuple[float, float]] = collections.deque([(0.0, 0.0)])
         self._state = self._make_state(np.zeros(6), np.zeros(6, dtype=bool))
 
@@ -239,7 +234,6 @@ class Robot:
         servos = self._servos
         servos.step(dt, self._torque)
         feet, jac = leg_kinematics(servos.angle_deg)
-        self._jac = jac
         qdot = np.radians(servos.velocity_deg_s)[_LEG_JOINTS]  # (6, 3)
         self._stroke_m_s = np.einsum("lj,lj->l", jac[:, 0, :], qdot)
         torso = self._torso

@@ -8,7 +8,7 @@ segment it touches:
 - stiff: rigid, high friction.
 - loose: the soil under a loaded, pushing foot yields: it flows backwards
   at a slip fraction of the foot's stroke speed, and the fraction grows with
-  stroke speed and load; feet sink while loaded.
+  stroke speed and load.
 - rough: rigid blocks of random height (seeded), so feet land high or low
   and swinging feet catch on edges.
 - vegetated: rigid, a little softer, and stems drag on feet below their
@@ -47,9 +47,6 @@ class GroundModel:
     slip_per_speed_s_m: float = 0.0
     slip_per_load: float = 0.0
     slip_max: float = 0.0
-    #: Loose ground: sinkage speed per unit (foot load / body weight), and its limit.
-    sink_rate_m_s: float = 0.0
-    sink_max_m: float = 0.0
     #: Vegetated ground: drag (N per m/s) on a foot lower than stem_height_m.
     drag_N_s_m: float = 0.0
     stem_height_m: float = 0.0
@@ -60,7 +57,6 @@ GROUND_MODELS: dict[str, GroundModel] = {
     "stiff": GroundModel("stiff", friction=1.0),
     "loose": GroundModel(
         "loose", friction=0.7, slip_per_speed_s_m=3.0, slip_per_load=0.3, slip_max=0.9,
-        sink_rate_m_s=0.05, sink_max_m=0.01,
     ),
     "rough": GroundModel("rough", friction=0.9, block_height_m=0.01),
     "vegetated": GroundModel("vegetated", friction=1.0, drag_N_s_m=2.0, stem_height_m=0.05),
