@@ -24,6 +24,7 @@ import numpy as np
 import pymunk
 
 from emulator.course import Course
+from emulator.errors import EmulatorError
 from emulator.joints import LEG_NAMES, MOTOR_NAMES, leg_motor_indices
 from emulator.servo import Servos, ServoSpec
 from emulator.terrain import GROUND_TYPE, Ground, GroundModel
@@ -73,7 +74,7 @@ _ROBOT_GROUP = 1
 _LEG_JOINTS = np.array([leg_motor_indices(leg) for leg in LEG_NAMES])  # (6, 3)
 
 
-class BodyError(ValueError):
+class BodyError(EmulatorError):
     """Misuse of the body model (bad targets, time step or servo index)."""
 
 
