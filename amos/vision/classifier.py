@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.pipeline import FeatureUnion, Pipeline
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from amos.vision.encoding import BagOfWords
 from amos.vision.errors import ModelFormatError, VisionError
@@ -189,6 +189,18 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
 
     # -- scikit-learn -------------------------------------------------------------------
 
+    def _threads(self):
+        """Context limiting BLAS/OpenMP to ``cv_threads`` (the controller is made once: ~9 ms)."""
+        controller = self.__dict__.get("_threadpools")
+        if controller is None:
+            controller = self.__dict__["_threadpools"] = ThreadpoolController()
+        return controller.limit(limits=self.cv_threads)
+
+    def __getstate__(self) -> dict:
+        state = super().__getstate__()
+        state.pop("_threadpools", None)
+        return state
+
     def fit(self, images, labels, progress: bool = False):
         """Learn vocabulary and SVM from a list of frames (or paths) and their class names."""
         labels = np.asarray(labels, dtype=str)
@@ -197,7 +209,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         images, labels = augment_blurred(list(images), labels, self.blur_augment, self.seed)
         pipeline = build_pipeline(**self.get_params())
         _set_progress(pipeline, progress)
-        with threadpool_limits(self.cv_threads):
+        with self._threads():
             pipeline.fit(images, labels)
         _set_progress(pipeline, False)
         self.pipeline_ = pipeline
@@ -211,7 +223,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         proba = np.full((len(rows), len(self.classes_)), 1.0 / len(self.classes_))
         evidence = rows.any(axis=1)
         if evidence.any():
-            with threadpool_limits(self.cv_threads):
+            with self._threads():
                 proba[evidence] = self.pipeline_[-1].predict_proba(rows[evidence])
         return proba
 
@@ -221,7 +233,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         out = np.full(len(rows), UNKNOWN, dtype=object)
         evidence = rows.any(axis=1)
         if evidence.any():
-            with threadpool_limits(self.cv_threads):
+            with self._threads():
                 out[evidence] = self.pipeline_[-1].predict(rows[evidence])
         return out.astype(str)
 
@@ -234,7 +246,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         if progress:  # a private copy: classify() may run on the shared one meanwhile
             pipeline = copy.deepcopy(pipeline)
             _set_progress(pipeline, True)
-        with threadpool_limits(self.cv_threads):
+        with self._threads():
             rows = np.array(pipeline[:-1].transform(frames), dtype=np.float64)
         for i, frame in enumerate(frames):
             if isinstance(frame, np.ndarray) and is_blank(frame):
@@ -248,7 +260,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         start = time.perf_counter()
         row = self._encode([as_uint8(frame)], progress=False)
         if row.any():
-            with threadpool_limits(self.cv_threads):
+            with self._threads():
                 proba = self.pipeline_[-1].predict_proba(row)[0]
             best = int(np.argmax(proba))
             terrain, confidence = str(self.classes_[best]), float(proba[best])

@@ -59,8 +59,8 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 
 def is_blank(image: np.ndarray) -> bool:
-    """True for a frame with no texture at all (lens cap, uniform colour)."""
-    return float(to_gray(as_uint8(image)).std()) < BLANK_STD
+    """True for a frame with no texture at all (lens cap, uniform colour); looks at every 4th pixel."""
+    return float(to_gray(np.ascontiguousarray(as_uint8(image)[::4, ::4])).std()) < BLANK_STD
 
 
 def read_image(path: str | Path) -> np.ndarray:
