@@ -1,0 +1,65 @@
+"""The pytest plugin itself: --hil-port reaches the fixtures, a failing bench test prints its capture."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+pytest_plugins = ("pytester",)
+
+PORT_TEST = """
+def test_port(hil_port):
+    assert hil_port == {expected!r}
+"""
+
+# A real emulator run whose expectation is wrong: the course ends normally, the scenario expects a lost link.
+FAILING_BENCH_TEST = """
+from pathlib import Path
+
+SCENARIO = '''
+name = "plugin-wrong"
+duration_s = 3.0
+[camera]
+images = "none"
+[[segment]]
+terrain = "floor"
+length_m = 5.0
+[expect]
+exit = "link-lost"
+'''
+
+def test_bench(hil_run, tmp_path):
+    path = tmp_path / "plugin-wrong.toml"
+    path.write_text(SCENARIO)
+    result = hil_run(path)
+    assert result.passed, "expected to fail"
+"""
+
+
+@pytest.mark.parametrize("args,expected", [((), None), (("--hil-port", "/dev/ttyUSB7"), "/dev/ttyUSB7")])
+def test_hil_port_option_reaches_the_fixture(pytester: pytest.Pytester, args, expected) -> None:
+    pytester.makepyfile(PORT_TEST.format(expected=expected))
+    result = pytester.runpytest(*args)
+    result.assert_outcomes(passed=1)
+
+
+def test_a_wrong_port_value_fails_the_inner_test(pytester: pytest.Pytester) -> None:
+    # the inner assertion can fail: the option really is what the fixture returns
+    pytester.makepyfile(PORT_TEST.format(expected="/dev/ttyUSB0"))
+    pytester.runpytest("--hil-port", "/dev/ttyS1").assert_outcomes(failed=1)
+
+
+def test_a_failing_bench_test_prints_its_capture_path(pytester: pytest.Pytester, tmp_path: Path) -> None:
+    pytester.makepyfile(FAILING_BENCH_TEST)
+    runs = tmp_path / "runs"
+    result = pytester.runpytest("--hil-runs", str(runs))
+    result.assert_outcomes(failed=1)
+    out = result.stdout.str()
+    match = re.search(r"amos-hil: \S+: capture kept at (\S+capture\.mcap)", out)
+    assert match, out
+    capture = Path(match.group(1))
+    assert capture.is_file() and capture.is_relative_to(runs)
+    assert "FAIL exit: expected link-lost, got ok" in out  # the reason, in the report section
+    assert (capture.parent / "gait.png").is_file()
