@@ -77,7 +77,7 @@ def main() -> None:
         for name in args.candidates.split(","):
             params = dict(CANDIDATE_MODELS[name])
             t0 = time.perf_counter()
-            model, _ = train_classifier(data, train_per_class=TRAIN_PER_CLASS, evaluate_test=False, **params)
+            model, _ = train_classifier(data, train_per_class=TRAIN_PER_CLASS, test_blocks=0, evaluate_test=False, **params)
             train_s = time.perf_counter() - t0
             lat, right = [], 0
             for frame, label in test:

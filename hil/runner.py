@@ -205,7 +205,7 @@ def default_model(images: Path) -> Path:
 def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
     """Train the terrain model into `model` unless it exists; returns its path.
 
-    Trains BENCH_MODEL on TRAIN_PER_CLASS images of the part of each class the
+    Trains BENCH_MODEL on TRAIN_PER_CLASS images, evenly spaced over the part of each class the
     emulator does not show (the block before image_range's start), so the bench
     never classifies a training image.
     """
@@ -221,7 +221,8 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
         data = link_block(images, Path(tmp) / "data", 0.0, start) if start > 0 else images
         log.warning("training the terrain model %s on %s (once)", model, images)
         try:
-            classifier, _ = train_classifier(data, train_per_class=TRAIN_PER_CLASS, evaluate_test=False, **BENCH_MODEL)
+            classifier, _ = train_classifier(data, train_per_class=TRAIN_PER_CLASS, test_blocks=0,
+                                             evaluate_test=False, **BENCH_MODEL)
         except VisionError as exc:
             raise RunnerError(f"cannot train a terrain model on {images}: {exc}") from None
         partial = model.with_suffix(".partial.npz")
