@@ -1,17 +1,30 @@
-"""The robot's body: a planar (sagittal) pymunk model of the torso and six legs.
+"""The robot's body: a planar (sagittal) model of the torso and six legs.
 
-The torso is one rigid body; each leg ends in a foot body (it does not roll)
-held where its three servo angles put it (forward kinematics of TC swing,
-CTr lift, FTi extension, projected onto the sagittal plane): a groove joint
-fixes the foot's fore-aft place with a bounded force, and a damped spring
-along the leg gives it vertical compliance, so stance legs share the load. Feet touch
-the ground through pymunk collisions; the foot–ground handler reads each
-foot's contact impulse and applies the ground model (emulator.terrain) of the
-segment it touches. Left and right legs share the plane and never touch each
+The torso is one rigid pymunk body (its belly collides with the ground). The
+legs are massless: each foot sits where its three servo angles put it
+(forward kinematics of TC swing, CTr lift, FTi extension, projected onto the
+sagittal plane; the tibia hangs about vertically in stance, so FTi changes
+reach sideways, out of the plane, and hardly the foot's height). Feet touch
+the ground through an explicit contact model, evaluated every substep:
+
+- normal: a stiff foot pad (FOOT_STIFFNESS_N_M, a few mm under the robot's
+  weight) with damping, so a foot is loaded while it is pressed down and
+  leaves the ground as soon as its CTr lifts it by that much;
+- ground yield: where the GroundModel is not rigid the ground under a loaded
+  foot sinks plastically (it does not spring back, so it does not delay the
+  lift-off), deeper under more load and the more the foot slips;
+- tangential: stick–slip, a stiff spring to the foot's anchor on the ground,
+  limited by Coulomb friction; yielding soil moves the anchor back while the
+  foot pushes;
+- stones: a foot meets the rounded corner or the face of a higher
+  neighbouring cell, frictionless, so it rides up low steps and catches on
+  high ones;
+- drag: stems, and soil ploughed by a foot below the undisturbed surface.
+
+The foot forces act on the torso at the feet, and on the servos through the
+legs' Jacobians; the current is the servos' draw at those torques and speeds
+plus an idle draw. Left and right legs share the plane and never touch each
 other or the torso.
-
-Servo torques come from the legs' forces on the feet through their Jacobians; the
-current is the servos' draw at those torques and speeds plus an idle draw.
 """
 
 from __future__ import annotations
@@ -27,12 +40,13 @@ from emulator.course import Course
 from emulator.errors import EmulatorError
 from emulator.joints import LEG_NAMES, MOTOR_NAMES, leg_motor_indices
 from emulator.servo import Servos, ServoSpec
-from emulator.terrain import GROUND_TYPE, Ground, GroundModel
+from emulator.terrain import CELL_M as _CELL
+from emulator.terrain import MODEL_PARAMS, Ground
 
 #: Control period of the board (s): one lockstep step.
 CONTROL_PERIOD_S = 0.0372
 #: Longest physics substep (s).
-MAX_SUBSTEP_S = CONTROL_PERIOD_S / 8
+MAX_SUBSTEP_S = CONTROL_PERIOD_S / 10
 SUPPLY_V = 5.0
 #: Draw of the board, sensors and idling servos (A).
 IDLE_CURRENT_A = 1.0
@@ -41,25 +55,33 @@ MAX_CURRENT_A = 60.0
 GRAVITY = 9.81
 
 TORSO_MASS_KG = 4.4
-FOOT_MASS_KG = 0.1
-TOTAL_MASS_KG = TORSO_MASS_KG + 6 * FOOT_MASS_KG
+LEG_MASS_KG = 0.1
+#: The legs' mass rides with the torso (the legs themselves are massless).
+TOTAL_MASS_KG = TORSO_MASS_KG + 6 * LEG_MASS_KG
 TORSO_LENGTH_M = 0.36
 TORSO_HEIGHT_M = 0.06
 FOOT_RADIUS_M = 0.012
 #: Leg segments: coxa, femur, tibia (m).
 COXA_M, FEMUR_M, TIBIA_M = 0.04, 0.12, 0.12
-#: Femur elevation above horizontal at CTr = 45° (the stance angle).
+#: Femur elevation above horizontal at CTr = 45°.
 FEMUR_STANCE_RAD = math.radians(10.0)
-#: Knee: the tibia bends from the femur line by (−FTi − KNEE_OFFSET_DEG).
-KNEE_OFFSET_DEG = 65.0
-#: Largest fore-aft force a leg can put on its foot (N): about stall torque / lever.
-LEG_MAX_FORCE_N = 40.0
-#: Vertical compliance of a leg (servo play and structure): a spring along the leg.
-LEG_STIFFNESS_N_M = 600.0
-LEG_DAMPING_N_S_M = 40.0
-SPRING_REST_M = 0.1
-#: Half length of the vertical groove the foot slides in.
-GROOVE_M = 0.03
+#: Knee: the tibia bends from the femur line by (−FTi − KNEE_OFFSET_DEG); at
+#: FTi = −125° (mid walking range) and CTr 37.5..45° the tibia hangs within a
+#: few degrees of vertical.
+KNEE_OFFSET_DEG = 30.0
+#: Foot pad and leg structure, normal to the ground: about 3 mm under the
+#: weight on three feet, so lift-off follows the CTr command within a step.
+FOOT_STIFFNESS_N_M = 6000.0
+FOOT_DAMPING_N_S_M = 60.0
+#: The foot's contact sensor: a light spring plunger standing PLUNGER_M out of
+#: the pad; it pushes PLUNGER_N once the pad touches (the sensor's full scale,
+#: emulator.sensors.FOOT_FULL_SCALE_N), so a touching foot reads as down
+#: whatever share of the weight it carries.
+PLUNGER_M = 0.003
+PLUNGER_N = 3.0
+#: Stick–slip spring of a foot to its anchor on the ground.
+ANCHOR_STIFFNESS_N_M = 4000.0
+ANCHOR_DAMPING_N_S_M = 40.0
 #: TC joint positions on the torso (body frame, m), in LEG_NAMES order.
 HIP_X_M = np.array([0.12, 0.0, -0.12, 0.12, 0.0, -0.12])
 HIP_Z_M = -TORSO_HEIGHT_M / 2
@@ -68,10 +90,12 @@ STANDING_DEG = np.array(
     [25.0, -5.0, -35.0] * 2 + [45.0] * 6 + [-125.0] * 6 + [0.0]
 )
 SPEED_WINDOW_S = 1.0
-FOOT_TYPE = 1
-_ROBOT_GROUP = 1
+#: A foot is on the ground when its normal force exceeds this (N, half the
+#: plunger's travel) for most of a step.
+ON_GROUND_N = PLUNGER_N / 2
 
 _LEG_JOINTS = np.array([leg_motor_indices(leg) for leg in LEG_NAMES])  # (6, 3)
+_P = MODEL_PARAMS
 
 
 class BodyError(EmulatorError):
@@ -82,9 +106,10 @@ class BodyError(EmulatorError):
 class BodyState:
     """The body's state after a step.
 
-    foot_force_N (6,) float64 and foot_on_ground (6,) bool are in LEG_NAMES
-    order; joint_deg (19,) float64 holds the servos' actual angles in
-    MOTOR_NAMES order.
+    foot_force_N (6,) float64 (ground force on each foot, averaged over the
+    step), foot_on_ground (6,) bool and sinkage_m (6,) float64 are in
+    LEG_NAMES order; joint_deg (19,) float64 holds the servos' actual angles
+    in MOTOR_NAMES order.
     """
 
     t_s: float
@@ -99,13 +124,14 @@ class BodyState:
     energy_J: float
     terrain: str
     group: str
+    sinkage_m: np.ndarray
 
 
 def leg_kinematics(joint_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Feet positions and Jacobians from the 19 joint angles (degrees).
 
-    Returns feet (6, 2) float64 (x forward, z up, body frame, m) and
-    jacobians (6, 2, 3) float64: d(x, z)/d(TC, CTr, FTi) per radian.
+    Returns feet (6, 2) float64 (x forward, z up, body frame, m; the foot
+    centre) and jacobians (6, 2, 3) float64: d(x, z)/d(TC, CTr, FTi) per radian.
     """
     q = np.radians(np.asarray(joint_deg, dtype=np.float64)[_LEG_JOINTS])  # (6, 3)
     alpha = q[:, 0]
@@ -137,52 +163,27 @@ class Robot:
         self._servos = Servos(STANDING_DEG, servo_spec)
         self._space = pymunk.Space()
         self._space.gravity = (0.0, -GRAVITY)
-        self._space.iterations = 15
         self._ground = Ground(self._space, course, seed)
         self._ground.ensure(-1.0, 2.0)
 
         feet, _ = leg_kinematics(self._servos.angle_deg)
-        stand_z = self._ground.height_at(0.0) - feet[:, 1].min() + FOOT_RADIUS_M + 0.002
-        torso = pymunk.Body(TORSO_MASS_KG, pymunk.moment_for_box(TORSO_MASS_KG, (TORSO_LENGTH_M, TORSO_HEIGHT_M)))
+        _, heights, _ = self._ground.lookup(feet[:, 0])
+        stand_z = float(np.max(heights - feet[:, 1])) + FOOT_RADIUS_M + 0.001
+        moment = pymunk.moment_for_box(TOTAL_MASS_KG, (TORSO_LENGTH_M, TORSO_HEIGHT_M)) \
+            + 6 * LEG_MASS_KG * float(np.mean(HIP_X_M ** 2) + 0.15 ** 2)
+        torso = pymunk.Body(TOTAL_MASS_KG, moment)
         torso.position = (0.0, stand_z)
-        torso_shape = pymunk.Poly.create_box(torso, (TORSO_LENGTH_M, TORSO_HEIGHT_M))
-        torso_shape.friction = 0.5
-        torso_shape.filter = pymunk.ShapeFilter(group=_ROBOT_GROUP)
-        self._space.add(torso, torso_shape)
+        belly = pymunk.Poly.create_box(torso, (TORSO_LENGTH_M, TORSO_HEIGHT_M))
+        belly.friction = 0.5
+        self._space.add(torso, belly)
         self._torso = torso
         self._x0 = torso.position.x
 
-        self._feet: list[pymunk.Body] = []
-        self._pivots: list[tuple[pymunk.GrooveJoint, pymunk.DampedSpring]] = []
-        self._leg_of: dict[pymunk.Shape, int] = {}
-        for leg in range(6):
-            foot = pymunk.Body(FOOT_MASS_KG, float("inf"))  # feet do not roll
-            foot.position = torso.local_to_world(tuple(feet[leg]))
-            shape = pymunk.Circle(foot, FOOT_RADIUS_M)
-            shape.friction = 1.0
-            shape.collision_type = FOOT_TYPE
-            shape.filter = pymunk.ShapeFilter(group=_ROBOT_GROUP)
-            x, z = feet[leg]
-            groove = pymunk.GrooveJoint(torso, foot, (x, z + GROOVE_M), (x, z - GROOVE_M), (0.0, 0.0))
-            groove.max_force = LEG_MAX_FORCE_N
-            groove.error_bias = 1e-6
-            groove.collide_bodies = False
-            spring = pymunk.DampedSpring(torso, foot, (x, z + SPRING_REST_M), (0.0, 0.0), SPRING_REST_M,
-                                         LEG_STIFFNESS_N_M, LEG_DAMPING_N_S_M)
-            spring.collide_bodies = False
-            self._space.add(foot, shape, groove, spring)
-            self._feet.append(foot)
-            self._pivots.append((groove, spring))
-            self._leg_of[shape] = leg
-        self._space.on_collision(FOOT_TYPE, GROUND_TYPE, pre_solve=self._pre_solve, post_solve=self._post_solve)
-
         self._torque = np.zeros(len(MOTOR_NAMES))
-        self._contact_impulse = np.zeros((6, 2))  # world frame, on the foot, this substep
-        self._load_N = np.zeros(6)  # normal force per foot, previous substep
-        self._load_next = np.zeros(6)  # normal force per foot, this substep
-        self._drag_force = np.zeros((6, 2))  # world frame, on the foot
-        self._stroke_m_s = np.zeros(6)  # foot x speed relative to the torso
-        self._substep_dt = MAX_SUBSTEP_S
+        self._in_contact = np.zeros(6, dtype=bool)
+        self._anchor_x = np.zeros(6)
+        self._sink = np.zeros(6)
+        self._load = np.zeros(6)  # normal force per foot, last substep
         self._t = 0.0
         self._energy = 0.0
         self._current = IDLE_CURRENT_A
@@ -210,13 +211,12 @@ class Robot:
             raise BodyError(f"time step must be a positive number of seconds, got {dt!r}")
         n = max(1, math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
         sub = dt / n
-        self._substep_dt = sub
         force_sum = np.zeros(6)
         touch = np.zeros(6, dtype=int)
         for _ in range(n):
-            loads = self._substep(sub)
-            force_sum += loads
-            touch += loads > 0
+            self._substep(sub)
+            force_sum += self._load
+            touch += self._load > ON_GROUND_N
         self._t += dt
         x = self._torso.position.x - self._x0
         self._history.append((self._t, x))
@@ -231,71 +231,124 @@ class Robot:
 
     # -- physics ----------------------------------------------------------
 
-    def _substep(self, dt: float) -> np.ndarray:
+    def _substep(self, dt: float) -> None:
         servos = self._servos
         servos.step(dt, self._torque)
-        feet, jac = leg_kinematics(servos.angle_deg)
+        feet_b, jac = leg_kinematics(servos.angle_deg)
         qdot = np.radians(servos.velocity_deg_s)[_LEG_JOINTS]  # (6, 3)
-        self._stroke_m_s = np.einsum("lj,lj->l", jac[:, 0, :], qdot)
+        stroke_b = np.einsum("lij,lj->li", jac, qdot)  # foot velocity relative to the torso, body frame
         torso = self._torso
-        velocities_before = []
-        for leg, (foot, pivot) in enumerate(zip(self._feet, self._pivots)):
-            groove, spring = pivot
-            x, z = float(feet[leg, 0]), float(feet[leg, 1])
-            groove.groove_a = (x, z + GROOVE_M)
-            groove.groove_b = (x, z - GROOVE_M)
-            spring.anchor_a = (x, z + SPRING_REST_M)
-            velocities_before.append(foot.velocity)
-            self._apply_drag(leg, foot)
-        self._contact_impulse[:] = 0.0
-        self._space.step(dt)
-        # Force the leg put on each foot: m·Δv/dt + m·g − contact − drag, in the body frame.
-        cos_t, sin_t = math.cos(torso.angle), math.sin(torso.angle)
-        force_body = np.zeros((6, 2))
-        for leg, foot in enumerate(self._feet):
-            dv = foot.velocity - velocities_before[leg]
-            fx = FOOT_MASS_KG * dv.x / dt - self._contact_impulse[leg, 0] / dt - self._drag_force[leg][0]
-            fz = FOOT_MASS_KG * dv.y / dt + FOOT_MASS_KG * GRAVITY - self._contact_impulse[leg, 1] / dt \
-                - self._drag_force[leg][1]
-            force_body[leg] = (cos_t * fx + sin_t * fz, -sin_t * fx + cos_t * fz)
+        c, s = math.cos(torso.angle), math.sin(torso.angle)
+        rot = np.array([[c, -s], [s, c]])
+        arm = feet_b @ rot.T  # (6, 2) world-frame offsets of the feet from the torso centre
+        px = torso.position.x + arm[:, 0]
+        pz = torso.position.y + arm[:, 1]
+        stroke = stroke_b @ rot.T
+        w = torso.angular_velocity
+        vx = torso.velocity.x - w * arm[:, 1] + stroke[:, 0]
+        vz = torso.velocity.y + w * arm[:, 0] + stroke[:, 1]
+
+        fx, fz, load = self._foot_forces(dt, px, pz, vx, vz, stroke[:, 0])
+        self._load = load
+        torso.force = (float(fx.sum()), float(fz.sum()))
+        torso.torque = float((arm[:, 0] * fz - arm[:, 1] * fx).sum())
+        # The legs hold the feet against the ground forces: torque = Jᵀ · (−F) in the body frame.
+        f_body = -np.stack([c * fx + s * fz, -s * fx + c * fz], axis=1)
         torque = np.zeros(len(MOTOR_NAMES))
-        torque[_LEG_JOINTS] = np.einsum("lij,li->lj", jac, force_body)
+        torque[_LEG_JOINTS] = np.einsum("lij,li->lj", jac, f_body)
         self._torque = torque
+        self._space.step(dt)
         current = IDLE_CURRENT_A + float(servos.current_A(torque).sum())
         self._current = min(current, MAX_CURRENT_A)
         self._energy += self._current * SUPPLY_V * dt
-        loads = self._load_next
-        self._load_N = loads
-        self._load_next = np.zeros(6)
-        return loads
 
-    def _apply_drag(self, leg: int, foot: pymunk.Body) -> None:
-        model = self._ground.model_at(foot.position.x)
-        self._drag_force[leg] = 0.0
-        if model.drag_N_s_m > 0:
-            above = foot.position.y - FOOT_RADIUS_M - self._ground.height_at(foot.position.x)
-            if above < model.stem_height_m:
-                v = foot.velocity
-                self._drag_force[leg] = (-model.drag_N_s_m * v.x, -model.drag_N_s_m * v.y)
-                foot.force = tuple(self._drag_force[leg])
+    def _foot_forces(self, dt: float, px: np.ndarray, pz: np.ndarray, vx: np.ndarray, vz: np.ndarray,
+                     stroke_x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ground forces on the feet (world frame) and each foot's normal load: three float64 (6,)."""
+        ground = self._ground
+        cell, height, model = ground.lookup(px)
+        bottom = pz - FOOT_RADIUS_M
+        sink = self._sink
+        # Lifted clear of the soil: the next touch-down makes a new footprint.
+        sink[(~self._in_contact) & (bottom > height)] = 0.0
 
-    def _pre_solve(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        foot_shape, ground_shape = arbiter.shapes
-        leg = self._leg_of[foot_shape]
-        model: GroundModel = self._ground.models[ground_shape]
-        if model.slip_max > 0 and abs(arbiter.normal.y) > 0.7:  # slip on top faces, not on block sides
-            load = self._load_N[leg] / (TOTAL_MASS_KG * GRAVITY)
-            stroke = self._stroke_m_s[leg]
-            slip = min(model.slip_max, model.slip_per_speed_s_m * abs(stroke) + model.slip_per_load * load)
-            arbiter.surface_velocity = (slip * stroke, 0.0)
+        # -- normal contact on the top of the cell, with plastic sinkage --
+        bearing = _P["bearing_N_m"][model]
+        sink_max = _P["sink_max_m"][model]
+        k_ground = _P["stiffness_N_m"][model]
+        k = 1.0 / (1.0 / FOOT_STIFFNESS_N_M + 1.0 / k_ground)  # pad and ground in series
+        pen = height - sink - bottom
+        yielding = (pen > 0) & np.isfinite(bearing) & (sink < sink_max)
+        if yielding.any():
+            ky, b = k[yielding], bearing[yielding]
+            give = np.maximum((ky * pen[yielding] - b * sink[yielding]) / (ky + b), 0.0)
+            give = np.minimum(give, sink_max[yielding] - sink[yielding])
+            sink[yielding] += give
+            pen[yielding] -= give
+        pad = np.where(pen > 0, np.maximum(k * pen - FOOT_DAMPING_N_S_M * vz, 0.0), 0.0)
+        plunger = PLUNGER_N * np.clip(pen / PLUNGER_M + 1.0, 0.0, 1.0)
+        touching = plunger > 0
+        fn = pad + plunger
 
-    def _post_solve(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        leg = self._leg_of[arbiter.shapes[0]]
-        j = arbiter.total_impulse
-        n = arbiter.normal
-        self._contact_impulse[leg, 0] += j.x  # total_impulse is the impulse on the foot (shape a)
-        self._contact_impulse[leg, 1] += j.y
-        self._load_next[leg] += abs(j.x * n.x + j.y * n.y) / self._substep_dt
+        # -- tangential: stick–slip to the anchor, soil flowing back under a pushing foot --
+        new = touching & ~self._in_contact
+        anchor = self._anchor_x
+        anchor[new] = px[new]
+        weight = TOTAL_MASS_KG * GRAVITY
+        speed = np.abs(stroke_x)
+        slip = np.minimum(
+            _P["slip_max"][model],
+            _P["slip_per_speed_s_m"][model] * np.maximum(speed - _P["slip_onset_m_s"][model], 0.0)
+            + _P["slip_per_load"][model] * fn / weight,
+        )
+        flow = np.where(touching, slip * stroke_x * dt, 0.0)
+        anchor += flow
+        ft = -ANCHOR_STIFFNESS_N_M * (px - anchor) - ANCHOR_DAMPING_N_S_M * vx
+        limit = _P["friction"][model] * fn
+        sliding = touching & (np.abs(ft) > limit)
+        ft = np.where(touching, np.clip(ft, -limit, limit), 0.0)
+        moved = np.where(sliding, px + ft / ANCHOR_STIFFNESS_N_M - anchor, 0.0)
+        anchor[sliding] += moved[sliding]
+        dig = _P["dig_per_m"][model] * (np.abs(moved) + np.abs(flow))
+        sink[touching] = np.minimum(sink[touching] + dig[touching], np.maximum(sink_max[touching], sink[touching]))
+        self._in_contact = touching
+        fx, fz = ft, fn.copy()
+        load = fn.copy()
+
+        # -- the rounded corner or face of a higher neighbouring cell --
+        rel = px / _CELL - cell  # position inside the cell, 0..1
+        side = np.where(rel >= 0.5, 1, -1)
+        edge_x = (cell + (side > 0)) * _CELL
+        gap = np.abs(px - edge_x)
+        near = gap < FOOT_RADIUS_M
+        if near.any():
+            h_n = ground.cell_height(cell + side)
+            higher = near & (h_n > height + 1e-4)
+            if higher.any():
+                below = pz < h_n
+                dx = px - edge_x
+                dz = np.where(below, 0.0, pz - h_n)
+                dist = np.hypot(dx, dz)
+                pen_c = np.where(higher, FOOT_RADIUS_M - dist, 0.0)
+                hit = higher & (pen_c > 0) & (dist > 1e-9)
+                if hit.any():
+                    nx = np.where(hit, dx / np.maximum(dist, 1e-9), 0.0)
+                    nz = np.where(hit, dz / np.maximum(dist, 1e-9), 0.0)
+                    vn = vx * nx + vz * nz
+                    f = np.where(hit, np.maximum(FOOT_STIFFNESS_N_M * pen_c - FOOT_DAMPING_N_S_M * vn, 0.0), 0.0)
+                    fx = fx + f * nx
+                    fz = fz + f * nz
+                    load = load + f
+
+        # -- drag: stems, and soil ploughed by a submerged foot moving forward or up --
+        depth = np.maximum(height - bottom, 0.0)
+        plough = _P["plough_N_s_m2"][model] * depth
+        fx = fx - plough * np.maximum(vx, 0.0)
+        fz = fz - plough * np.maximum(vz, 0.0)
+        stems = np.where(pz - FOOT_RADIUS_M - height < _P["stem_height_m"][model], _P["drag_N_s_m"][model], 0.0)
+        fx = fx - stems * vx
+        fz = fz - stems * vz
+        return fx, fz, load
 
     def _make_state(self, force: np.ndarray, on_ground: np.ndarray) -> BodyState:
         torso = self._torso
@@ -316,4 +369,6 @@ class Robot:
             energy_J=self._energy,
             terrain=segment.terrain,
             group=segment.group,
+            sinkage_m=self._sink.copy(),
         )
+

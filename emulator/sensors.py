@@ -19,9 +19,10 @@ from emulator.joints import LEG_NAMES
 
 N_CHANNELS = 32
 
-#: Force on a foot that reads as a full contact (f = 1). The controller calls
-#: a foot down from f ≥ 0.05, i.e. from 0.5 N. Inferred, not from the robot.
-FOOT_FULL_SCALE_N = 10.0
+#: Force on a foot that reads as a full contact (f = 1): the foot's contact
+#: plunger is fully pressed (emulator.body.PLUNGER_N). The controller calls a
+#: foot down from f ≥ 0.05, the bench from f ≥ 0.5. Inferred, not from the robot.
+FOOT_FULL_SCALE_N = 3.0
 #: Foot channel (1-based) and its scaling f = (x − offset)/span, per leg.
 FOOT_CHANNELS: dict[str, tuple[int, float, float]] = {
     "R2": (9, 30.0, 80.0), "L2": (10, 40.0, 70.0), "R1": (11, 60.0, 60.0),

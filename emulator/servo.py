@@ -22,8 +22,13 @@ class ServoSpec:
     no_load_current_A: float = 0.25
     #: Position loop: commanded speed = gain · error, before the speed limit.
     gain_per_s: float = 50.0
-    #: A load above stall torque back-drives the gears at this speed per N·m of overload.
-    backdrive_deg_s_per_Nm: float = 200.0
+    #: The gear train holds a static load above stall torque (its friction
+    #: resists back-driving); a load above this back-drives it.
+    holding_torque_Nm: float = 4.0
+    #: Back-drive speed per N·m of load above the holding torque (at most the
+    #: no-load speed; small enough that a servo pushed by a stiff contact settles
+    #: within a physics substep instead of chattering).
+    backdrive_deg_s_per_Nm: float = 40.0
 
 
 class Servos:
@@ -31,7 +36,7 @@ class Servos:
 
     Each servo turns towards its target at ``gain · error``, limited to the
     no-load speed reduced linearly by the torque it works against (zero at
-    stall torque); a load needing more than stall torque back-drives it. A
+    stall torque); a load above the holding torque back-drives it. A
     stuck servo stays where it is and draws stall current.
     """
 
@@ -61,9 +66,10 @@ class Servos:
         against = np.where(np.sign(wanted) == np.sign(torque_Nm), np.abs(torque_Nm), 0.0)
         limit = spec.speed_deg_s * np.clip(1.0 - against / spec.stall_torque_Nm, 0.05, 1.0)
         velocity = np.clip(wanted, -limit, limit)
-        # The motor torque a load needs beyond stall torque turns the joint the load's way.
-        overload = np.abs(torque_Nm) - spec.stall_torque_Nm
-        velocity = np.where(overload > 0, -np.sign(torque_Nm) * spec.backdrive_deg_s_per_Nm * overload, velocity)
+        # A load beyond the holding torque turns the joint the load's way.
+        overload = np.abs(torque_Nm) - spec.holding_torque_Nm
+        backdrive = np.minimum(spec.backdrive_deg_s_per_Nm * overload, spec.speed_deg_s)
+        velocity = np.where(overload > 0, -np.sign(torque_Nm) * backdrive, velocity)
         velocity[self.stuck] = 0.0
         self.velocity_deg_s = velocity
         self.angle_deg = np.clip(self.angle_deg + velocity * dt, LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])

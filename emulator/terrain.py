@@ -1,37 +1,43 @@
-"""Ground models of the four terrain groups, and the pymunk ground they build.
+"""Ground models of the four terrain groups, and the ground they build.
 
-The ground is static pymunk segments along x (forward), built in 1 m chunks
-as the robot walks. What a foot feels beyond rigid contact is applied in the
-foot–ground collision handler of emulator.body, from the GroundModel of the
-segment it touches:
+The ground is a height field of CELL_M wide cells along x (forward), built in
+1 m chunks as the robot walks; each cell has a height and the GroundModel of
+its terrain group. The feet touch it through the contact model of
+emulator.body, which reads the cells with `Ground.lookup`; the torso's belly
+touches pymunk segments built from the same cells.
+
+What a foot feels, per group (the parameters are GroundModel fields):
 
 - stiff: rigid, high friction.
-- loose: the soil under a loaded, pushing foot yields: it flows backwards
-  at a slip fraction of the foot's stroke speed, and the fraction grows with
-  stroke speed and load.
-- rough: rigid blocks of random height (seeded), so feet land high or low
-  and swinging feet catch on edges.
-- vegetated: rigid, a little softer, and stems drag on feet below their
-  height.
+- loose: the soil yields plastically under a loaded foot (sinkage = load /
+  bearing modulus, plus digging: sinkage grows with the distance the foot
+  slips), and under a pushing foot it flows backwards at a slip fraction of
+  the foot's stroke speed that grows with stroke speed and load. A foot below
+  the undisturbed surface ploughs: drag ∝ depth · speed when it moves forward
+  or up (lift work, bulldozing).
+- rough: gravel, random stone heights (seeded) on a 5 cm grid; stones settle
+  a little under load (stiff plastic bearing); a foot meets the rounded corner
+  or the face of a higher neighbouring stone, so a foot that moves forward
+  while still low catches on it; stones roll under a fast-pushing foot
+  (slip above a stroke-speed threshold).
+- vegetated: rigid, and stems drag on feet below their height.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass, fields
 
 import numpy as np
 import pymunk
 
-from emulator.course import Course, group_of
+from emulator.course import Course
 
-#: Collision type of ground shapes.
+#: Collision type of ground shapes (the belly touches them).
 GROUND_TYPE = 2
-#: Width of the ground's cells (blocks on rough ground).
+#: Width of the ground's cells (stones on rough ground).
 CELL_M = 0.05
 _CELLS_PER_CHUNK = 20  # 1 m chunks
-#: Friction of block sides: stones are rounded, so a foot pushed against one slides up it.
-SIDE_FRICTION = 0.2
 
 
 @dataclass(frozen=True)
@@ -42,11 +48,24 @@ class GroundModel:
     friction: float
     #: Rough ground: cell heights are uniform in [0, block_height_m].
     block_height_m: float = 0.0
-    #: Loose ground: slip fraction = slip_per_speed · stroke speed (m/s)
-    #: + slip_per_load · (foot load / body weight), at most slip_max.
+    #: Slip fraction of the stroke speed v (m/s) while a loaded foot pushes:
+    #: slip_per_speed · max(0, v − slip_onset) + slip_per_load · (load / body
+    #: weight), at most slip_max.
     slip_per_speed_s_m: float = 0.0
+    slip_onset_m_s: float = 0.0
     slip_per_load: float = 0.0
     slip_max: float = 0.0
+    #: Elastic stiffness of the ground under a foot (N/m, in series with the
+    #: foot pad; inf: rigid).
+    stiffness_N_m: float = math.inf
+    #: Plastic sinkage: the ground under a foot yields until bearing · sinkage
+    #: carries the foot's load (inf: rigid). dig: extra sinkage per metre slipped.
+    bearing_N_m: float = math.inf
+    dig_per_m: float = 0.0
+    sink_max_m: float = 0.0
+    #: Drag (N per m of depth per m/s) on a foot below the undisturbed surface
+    #: moving forward or up.
+    plough_N_s_m2: float = 0.0
     #: Vegetated ground: drag (N per m/s) on a foot lower than stem_height_m.
     drag_N_s_m: float = 0.0
     stem_height_m: float = 0.0
@@ -57,14 +76,25 @@ GROUND_MODELS: dict[str, GroundModel] = {
     "stiff": GroundModel("stiff", friction=1.0),
     "loose": GroundModel(
         "loose", friction=0.7, slip_per_speed_s_m=3.0, slip_per_load=0.3, slip_max=0.9,
+        stiffness_N_m=2500.0, bearing_N_m=4000.0, dig_per_m=0.05, sink_max_m=0.03,
+        plough_N_s_m2=800.0,
     ),
-    "rough": GroundModel("rough", friction=0.9, block_height_m=0.01),
+    "rough": GroundModel(
+        "rough", friction=0.9, block_height_m=0.01, stiffness_N_m=3000.0, bearing_N_m=2000.0,
+        sink_max_m=0.01,
+    ),
     "vegetated": GroundModel("vegetated", friction=1.0, drag_N_s_m=2.0, stem_height_m=0.05),
+}
+MODEL_ORDER: tuple[str, ...] = tuple(GROUND_MODELS)
+#: Every GroundModel field but the group name, stacked: name -> float64 (len(MODEL_ORDER),).
+MODEL_PARAMS: dict[str, np.ndarray] = {
+    f.name: np.array([astuple(GROUND_MODELS[g])[i] for g in MODEL_ORDER], dtype=np.float64)
+    for i, f in enumerate(fields(GroundModel)) if f.name != "group"
 }
 
 
 class Ground:
-    """The pymunk ground for a course, built chunk by chunk; deterministic for a seed."""
+    """The ground for a course, built chunk by chunk; deterministic for a seed."""
 
     def __init__(self, space: pymunk.Space, course: Course, seed: int = 0) -> None:
         self._space = space
@@ -72,23 +102,24 @@ class Ground:
         self._seed = seed
         self._chunks: set[int] = set()
         self._heights: dict[int, np.ndarray] = {}
-        #: The GroundModel of each ground shape.
-        self.models: dict[pymunk.Shape, GroundModel] = {}
+        self._first_cell = 0
+        self._cell_h = np.zeros(0)
+        self._cell_model = np.zeros(0, dtype=np.intp)
 
     def model_at(self, x_m: float) -> GroundModel:
         return GROUND_MODELS[self._course.terrain_at(x_m).group]
 
+    def _model_index(self, x_m: float) -> int:
+        return MODEL_ORDER.index(self._course.terrain_at(x_m).group)
+
     def _cell_heights(self, chunk: int) -> np.ndarray:
         """Heights (20,) float64 m of the cells of a chunk."""
         if chunk not in self._heights:
-            self._heights[chunk] = self._make_heights(chunk)
+            rng = np.random.default_rng([self._seed & 0xFFFFFFFF, chunk & 0xFFFFFFFF])
+            unit = rng.random(_CELLS_PER_CHUNK)
+            xs = (chunk * _CELLS_PER_CHUNK + np.arange(_CELLS_PER_CHUNK) + 0.5) * CELL_M
+            self._heights[chunk] = np.array([u * self.model_at(x).block_height_m for u, x in zip(unit, xs)])
         return self._heights[chunk]
-
-    def _make_heights(self, chunk: int) -> np.ndarray:
-        rng = np.random.default_rng([self._seed & 0xFFFFFFFF, chunk & 0xFFFFFFFF])
-        unit = rng.random(_CELLS_PER_CHUNK)
-        xs = (chunk * _CELLS_PER_CHUNK + np.arange(_CELLS_PER_CHUNK) + 0.5) * CELL_M
-        return np.array([u * self.model_at(x).block_height_m for u, x in zip(unit, xs)])
 
     def height_at(self, x_m: float) -> float:
         """Ground height (m) at x_m."""
@@ -96,41 +127,53 @@ class Ground:
         chunk, i = divmod(cell, _CELLS_PER_CHUNK)
         return float(self._cell_heights(chunk)[i])
 
+    def lookup(self, x_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cells under x_m (N,) float64 (inside the built range).
+
+        Returns cell index (N,) int, height (N,) float64 m and model index (N,)
+        int into MODEL_ORDER. `cell_height(cell)` reads neighbours.
+        """
+        cell = np.floor(np.asarray(x_m) / CELL_M).astype(np.intp)
+        i = np.clip(cell - self._first_cell, 0, len(self._cell_h) - 1)
+        return cell, self._cell_h[i], self._cell_model[i]
+
+    def cell_height(self, cell: np.ndarray) -> np.ndarray:
+        """Heights (N,) float64 m of cells (N,) int inside the built range."""
+        return self._cell_h[np.clip(cell - self._first_cell, 0, len(self._cell_h) - 1)]
+
     def ensure(self, x_min: float, x_max: float) -> None:
         """Build every chunk overlapping [x_min, x_max]."""
-        for chunk in range(math.floor(x_min), math.floor(x_max) + 1):
-            if chunk not in self._chunks:
-                self._build(chunk)
-                self._chunks.add(chunk)
+        new = [c for c in range(math.floor(x_min), math.floor(x_max) + 1) if c not in self._chunks]
+        for chunk in new:
+            self._build(chunk)
+            self._chunks.add(chunk)
+        if new:
+            lo, hi = min(self._chunks), max(self._chunks)
+            self._first_cell = lo * _CELLS_PER_CHUNK
+            self._cell_h = np.concatenate([self._cell_heights(c) for c in range(lo, hi + 1)])
+            xs = (np.arange(len(self._cell_h)) + self._first_cell + 0.5) * CELL_M
+            self._cell_model = np.array([self._model_index(x) for x in xs], dtype=np.intp)
 
     def _build(self, chunk: int) -> None:
+        """The chunk's cells as pymunk segments (tops and the faces between them) for the belly."""
         heights = self._cell_heights(chunk)
         before = self._cell_heights(chunk - 1)[-1]
         x0 = chunk * _CELLS_PER_CHUNK * CELL_M
-        models = [self.model_at(x0 + (i + 0.5) * CELL_M) for i in range(_CELLS_PER_CHUNK)]
         body = self._space.static_body
         shapes = []
         start = 0
         for i in range(1, _CELLS_PER_CHUNK + 1):
-            if i < _CELLS_PER_CHUNK and heights[i] == heights[start] and models[i] is models[start]:
+            if i < _CELLS_PER_CHUNK and heights[i] == heights[start]:
                 continue
             z = float(heights[start])
-            top = pymunk.Segment(body, (x0 + start * CELL_M, z), (x0 + i * CELL_M, z), 0.002)
-            self.models[top] = models[start]
-            shapes.append(top)
+            shapes.append(pymunk.Segment(body, (x0 + start * CELL_M, z), (x0 + i * CELL_M, z), 0.002))
             start = i
-        faces = 0
         for i in range(_CELLS_PER_CHUNK):
             left = before if i == 0 else heights[i - 1]
             if left != heights[i]:
                 x = x0 + i * CELL_M
-                face = pymunk.Segment(body, (x, float(left)), (x, float(heights[i])), 0.002)
-                self.models[face] = models[i] if heights[i] > left else models[i - 1] if i else self.model_at(x - 1e-6)
-                shapes.append(face)
-                faces += 1
+                shapes.append(pymunk.Segment(body, (x, float(left)), (x, float(heights[i])), 0.002))
         for shape in shapes:
             shape.collision_type = GROUND_TYPE
-            shape.friction = self.models[shape].friction
-        for shape in shapes[len(shapes) - faces:]:
-            shape.friction = SIDE_FRICTION
+            shape.friction = 0.5
         self._space.add(*shapes)
