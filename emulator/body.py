@@ -77,7 +77,7 @@ FOOT_DAMPING_N_S_M = 60.0
 #: the pad; it pushes PLUNGER_N once the pad touches (the sensor's full scale,
 #: emulator.sensors.FOOT_FULL_SCALE_N), so a touching foot reads as down
 #: whatever share of the weight it carries.
-PLUNGER_M = 0.003
+PLUNGER_M = 0.008
 PLUNGER_N = 3.0
 #: Stick–slip spring of a foot to its anchor on the ground.
 ANCHOR_STIFFNESS_N_M = 4000.0

@@ -2,7 +2,8 @@
 
 For each c, the production controller's motor commands come from its CLI
 (``python -m amos control trace``, run as a subprocess: the emulator never
-imports amos), drive the body on a uniform course of the group, and the
+imports amos), drive the body on a uniform course of the group (with the sender's CTr trim,
+as the board receives them), and the
 energy per metre is paper eq. 1, E = I·V·t per metre: the mean simulated
 current times 5 V times the time, over the distance walked. The measuring
 window starts after a warm-up and spans whole CPG cycles (from the trace's
@@ -23,13 +24,17 @@ import numpy as np
 from emulator.body import CONTROL_PERIOD_S, SUPPLY_V, Robot
 from emulator.course import GROUPS, Course
 from emulator.errors import EmulatorError
-from emulator.joints import MOTOR_NAMES, command_to_degrees
+from emulator.joints import MOTOR_KINDS, MOTOR_NAMES, command_to_degrees
 
 TRACE_COLUMNS = ("step", "cpg0", "cpg1", "pcpg0", "pcpg1", *MOTOR_NAMES)
 DEFAULT_C = "0.02:0.20:0.01"
 #: Steps the controller runs before its commands are used (its start-up transient).
 SETTLE_STEPS = 200
 WARMUP_S = 4.0
+#: The sender adds this to every CTr command before clipping (reference §3), so
+#: the board (and this sweep) sees the servos where the robot's bytes put them.
+CTR_TRIM = -0.1
+_CTR = np.array([k == "CTr" for k in MOTOR_KINDS])
 
 
 class SweepError(EmulatorError):
@@ -88,6 +93,12 @@ def controller_trace(c: float, steps: int, walk: str = "forward") -> Trace:
     return parse_trace(done.stdout)
 
 
+def board_degrees(commands: np.ndarray) -> np.ndarray:
+    """Servo angles (N, 19) the board gets for commands (N, 19): CTr trimmed, clipped, mapped."""
+    trimmed = np.clip(np.asarray(commands, dtype=np.float64) + np.where(_CTR, CTR_TRIM, 0.0), -1.0, 1.0)
+    return command_to_degrees(trimmed)
+
+
 def cycle_starts(cpg0: np.ndarray) -> np.ndarray:
     """Indices (K,) int where cpg0 crosses zero upwards: the starts of CPG cycles."""
     return np.flatnonzero((cpg0[:-1] < 0.0) & (cpg0[1:] >= 0.0)) + 1
@@ -101,7 +112,7 @@ def measure(trace: Trace, course: Course, seed: int = 0, warmup_s: float = WARMU
         raise SweepError("the trace is too short for two CPG cycles after the warm-up; use more seconds")
     first, last = int(starts[0]), int(starts[-1])
     robot = Robot(course, seed=seed)
-    angles = command_to_degrees(trace.commands)
+    angles = board_degrees(trace.commands)
     begin = None
     for i in range(last):
         if i == first:

@@ -80,7 +80,7 @@ GROUND_MODELS: dict[str, GroundModel] = {
         plough_N_s_m2=800.0,
     ),
     "rough": GroundModel(
-        "rough", friction=0.9, block_height_m=0.01, stiffness_N_m=3000.0, bearing_N_m=2000.0,
+        "rough", friction=0.9, block_height_m=0.006, stiffness_N_m=2500.0, bearing_N_m=4000.0,
         sink_max_m=0.01,
     ),
     "vegetated": GroundModel("vegetated", friction=1.0, drag_N_s_m=2.0, stem_height_m=0.05),
