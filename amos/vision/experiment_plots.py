@@ -59,7 +59,7 @@ def _pyplot():
 
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
     _pyplot().close(fig)
 
 
@@ -87,7 +87,7 @@ def _accuracy_plot(stats: dict, configs: dict, xlabel: str, title: str, path: Pa
     ax.set_ylabel("test accuracy")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
     _save(fig, path)
 
 
@@ -145,10 +145,11 @@ def _time_plot(rows: list[dict], configs: dict, path: Path) -> None:
 
 def _confusions(rows: list[dict]) -> dict[str, tuple[list[str], np.ndarray]]:
     out = {}
+    unknown = [UNKNOWN] if any(r["predicted"] == UNKNOWN and r["count"] for r in rows) else []  # same columns in every panel
     for name in dict.fromkeys(r["config"] for r in rows):
         mine = [r for r in rows if r["config"] == name]
         classes = list(dict.fromkeys(r["true"] for r in mine))
-        columns = classes + ([UNKNOWN] if any(r["predicted"] == UNKNOWN and r["count"] for r in mine) else [])
+        columns = classes + unknown
         index = {c: i for i, c in enumerate(columns)}
         matrix = np.zeros((len(classes), len(columns)), int)
         for r in mine:
