@@ -44,6 +44,17 @@ only during the short rise (13/76 steps at c = 0.04, 10/60 at 0.06, 4/29 at
 0.19), so every gait has a duty factor of about 0.83-0.9 (textbook: ½, ⅔, ⅚)
 and at most two feet are off the ground at a time.
 
+Contacts
+--------
+A foot is on the ground from when its decoded contact reaches 0.5 until it
+falls below 0.1 (a Schmitt trigger: a foot that carries less of the body for
+a moment, on sand or a stone, is still down; the reference controller itself
+counts a foot as swinging only below 0.05). Runs shorter than 2 steps are
+flicker and removed. A swing counts as a step unless it is a foot unloading:
+shorter than half of the leg's neighbouring swings, or shorter than 0.8 of a
+neighbouring swing less than that swing's time of contact away
+(``lift_offs``).
+
 Label rule
 ----------
 Per cycle (from one R2 lift-off to the next), each leg's lift-off phase is
@@ -124,14 +135,20 @@ class GaitRule:
     """The label rule's parameters (see the module docstring)."""
 
     tolerance: float = 0.1
+    #: A foot lands when its decoded contact reaches contact_on and lifts when it falls below
+    #: contact_off (the reference controller treats a foot as swinging only below 0.05).
+    contact_on: float = 0.5
+    contact_off: float = 0.1
     bands: Mapping[str, tuple[float, float]] = field(default_factory=lambda: dict(GAIT_BANDS))
     duty_range: tuple[float, float] = (0.3, 0.98)
     #: Contact or swing runs shorter than this (steps) are sensor flicker and removed.
     min_run: int = 2
     #: A lift-off this close (cycles) to a cycle boundary may fall in either cycle.
     boundary: float = 0.15
-    #: Swings shorter than this fraction of a leg's long swings are unloading, not steps.
+    #: Swings shorter than this fraction of a leg's neighbouring swings are unloading, not steps.
     min_swing_fraction: float = 0.5
+    #: ... and shorter than this fraction when less than a swing's time of contact away (see lift_offs).
+    near_swing_fraction: float = 0.8
     band_step: float = 0.1
 
     @cached_property
@@ -224,14 +241,29 @@ def _num(x: float) -> float | None:
     return None if not math.isfinite(float(x)) else round(float(x), 4)
 
 
-def contacts_from_feet(foot: np.ndarray, threshold: float = 0.5) -> np.ndarray:
-    """On-ground mask from decoded foot channels: foot float (T, 6) in [0, 1] → bool (T, 6)."""
+def contacts_from_feet(foot: np.ndarray, threshold: float = 0.5, release: float | None = None) -> np.ndarray:
+    """On-ground mask from decoded foot channels: foot float (T, 6) in [0, 1] → bool (T, 6).
+
+    A Schmitt trigger: a foot lands when its signal reaches ``threshold`` and
+    stays down until it falls below ``release`` (None: the same threshold), so
+    a foot that carries less of the body for a moment (sensor noise, a stone
+    under it) is not a lift. The first sample is on the ground when ≥ threshold.
+    """
     foot = np.asarray(foot, dtype=np.float64)
     if foot.ndim != 2 or foot.shape[1] != 6:
         raise AnalysisError(f"foot contacts must have shape (T, 6), got {foot.shape}")
     if not np.isfinite(foot).all():
         raise AnalysisError("foot contacts contain nan or inf")
-    return foot >= threshold
+    on = foot >= threshold
+    if release is None or release >= threshold or len(foot) == 0:
+        return on
+    off = foot < release
+    out = np.empty_like(on)
+    state = on[0].copy()
+    for t in range(len(foot)):
+        state = np.where(on[t], True, np.where(off[t], False, state))
+        out[t] = state
+    return out
 
 
 def debounce(contact: np.ndarray, min_run: int) -> np.ndarray:
@@ -254,25 +286,40 @@ def debounce(contact: np.ndarray, min_run: int) -> np.ndarray:
     return out
 
 
-def lift_offs(contact: np.ndarray, min_swing_fraction: float = 0.0) -> list[np.ndarray]:
+def lift_offs(contact: np.ndarray, min_swing_fraction: float = 0.0, near_swing_fraction: float = 0.0) -> list[np.ndarray]:
     """Per leg, the steps at which the foot leaves the ground (on at t−1, off at t).
 
-    With min_swing_fraction > 0 only steps count: swings at least that fraction
-    of the longer of the leg's neighbouring swings (the one before, the one after);
-    shorter ones are a foot unloading, not a step.
+    Only steps count, not a foot unloading (stones, sand, a slipping foot); a
+    step's swing is set by the CTr command and is about as long every cycle:
+
+    - min_swing_fraction > 0: a swing shorter than that fraction of the longer
+      of its neighbouring swings (same leg, the one before and the one after)
+      is dropped;
+    - near_swing_fraction > 0: so is a swing shorter than that fraction of a
+      neighbour when the contact between the two is shorter than that
+      neighbour. A leg cannot finish a stance within one swing's time (every
+      AMOS II gait holds a foot down 4-6 times as long as it swings), so a
+      loss of contact that close to a longer swing is the foot slipping or
+      unloading as its step begins or ends. Regular steps, however short, are
+      a stance apart and stay.
     """
     c = np.asarray(contact, dtype=bool)
     out = []
     for j in range(c.shape[1]):
         col = c[:, j]
         lifts = np.flatnonzero(col[:-1] & ~col[1:]) + 1
-        if min_swing_fraction > 0 and lifts.size:
+        if (min_swing_fraction > 0 or near_swing_fraction > 0) and lifts.size:
             downs = np.flatnonzero(~col[:-1] & col[1:]) + 1
             ends = np.array([downs[downs > a][0] if (downs > a).any() else len(col) for a in lifts])
             length = ends - lifts
-            pad = np.concatenate([[0], length, [0]])
-            local = np.maximum(pad[:-2], pad[2:])
-            lifts = lifts[length >= min_swing_fraction * local]
+            prev_len = np.concatenate([[0], length[:-1]])
+            next_len = np.concatenate([length[1:], [0]])
+            gap_before = np.concatenate([[np.inf], lifts[1:] - ends[:-1]])  # contact since the previous swing
+            gap_after = np.concatenate([gap_before[1:], [np.inf]])
+            unloading = length < min_swing_fraction * np.maximum(prev_len, next_len)
+            unloading |= (length < near_swing_fraction * prev_len) & (gap_before < prev_len)
+            unloading |= (length < near_swing_fraction * next_len) & (gap_after < next_len)
+            lifts = lifts[~unloading]
         out.append(lifts)
     return out
 
@@ -305,11 +352,12 @@ def _leg_phase(lifts: np.ndarray, start: int, stop: int, margin: float) -> float
     return float(mean)
 
 
-def analyze(foot: np.ndarray, rule: GaitRule | None = None, *, threshold: float = 0.5) -> GaitAnalysis:
+def analyze(foot: np.ndarray, rule: GaitRule | None = None) -> GaitAnalysis:
     """Analyse foot contacts: foot float or bool (T, 6), LEG order, 1/True = on the ground."""
     rule = rule or GaitRule()
-    contact = debounce(contacts_from_feet(np.asarray(foot, dtype=np.float64), threshold), rule.min_run)
-    lifts = lift_offs(contact, rule.min_swing_fraction)
+    contact = contacts_from_feet(np.asarray(foot, dtype=np.float64), rule.contact_on, rule.contact_off)
+    contact = debounce(contact, rule.min_run)
+    lifts = lift_offs(contact, rule.min_swing_fraction, rule.near_swing_fraction)
     ref = lifts[_REF]
     cycles = []
     for start, stop in zip(ref[:-1], ref[1:]):

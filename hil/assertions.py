@@ -12,7 +12,9 @@ Definitions:
 - a transition: a gait switch of the stack (``/gait/decision`` with a new
   c). Its ``settle_cycles`` count from the switch (the classification that
   triggered it) to the first of two consecutive cycles of the new gait, in
-  cycles of the new gait; ``latency_cycles`` count from the body crossing the
+  cycles of the new gait (``settle_cycles_old``: in cycles of the old gait,
+  its median period over the last three cycles before the switch);
+  ``latency_cycles`` count from the body crossing the
   boundary it belongs to (negative: settled before the body got there — the
   camera looks ahead);
 - a segment's observed gait: the majority label of its cycles once settled,
@@ -94,6 +96,8 @@ class Transition:
     latency_cycles: float | None
     settle_cycles: float | None
     boundary_m: float | None
+    #: The same settling time in cycles of the old gait (its period before the switch).
+    settle_cycles_old: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -102,6 +106,7 @@ class Transition:
             "to": self.to_gait,
             "latency_cycles": _round(self.latency_cycles),
             "settle_cycles": _round(self.settle_cycles),
+            "settle_cycles_old": _round(self.settle_cycles_old),
             "boundary_m": _round(self.boundary_m),
         }
 
@@ -169,7 +174,7 @@ def _stuck_legs(analysis: GaitAnalysis, from_step: int) -> tuple[str, ...]:
     A leg counts when it lifts less than a quarter as often as the typical leg,
     or when it does not lift exactly once in at least half of the cycles.
     """
-    lifts = [l[l >= from_step] for l in lift_offs(analysis.contact, GaitRule().min_swing_fraction)]
+    lifts = [l[l >= from_step] for l in lift_offs(analysis.contact, GaitRule().min_swing_fraction, GaitRule().near_swing_fraction)]
     counts = np.array([len(l) for l in lifts])
     typical = np.median(counts)
     stuck = {LEG_NAMES[j] for j in range(6) if typical == 0 or counts[j] < 0.25 * typical}
@@ -224,10 +229,12 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
         prev_c, prev_gait = c, gait
     for step, old, new in switches:
         settle = settle_latency(cycles, step, new)
-        settled_at = None
+        settled_at = settle_old = None
         if settle is not None:
             first = next(c for c in cycles if c.start >= step and c.start - step == round(settle * c.period_steps))
             settled_at = first.start
+            before = [c.period_steps for c in cycles if c.stop <= step][-3:]
+            settle_old = (settled_at - step) / float(np.median(before)) if before else None
         # the boundary this switch belongs to: the nearest crossing into a segment expecting `new`
         cand = [
             i for i in range(len(scenario.segments))
@@ -242,6 +249,7 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
         transitions.append(Transition(
             at_s=step * period, from_gait=old, to_gait=new, latency_cycles=latency,
             settle_cycles=settle, boundary_m=starts_m[seg] if seg is not None else None,
+            settle_cycles_old=settle_old,
         ))
         if seg is not None:
             ok = latency is not None and latency <= exp.max_transition_cycles

@@ -504,11 +504,13 @@ def format_table(result: BenchResult) -> str:
         lines.append(f"{s.terrain:<10} {s.expected_gait or '-':<9} {s.observed_gait:<11} {f(s.duty_factor, '5.2f'):>5} "
                      f"{f(s.energy_J_per_m, '8.1f'):>8} {f(s.start_s, '7.1f'):>7} {f(s.stop_s, '7.1f'):>7}")
     if ev.transitions:
-        lines += ["", f"{'switch at s':>11}  {'from':<9} {'to':<9} {'cycles after boundary':>21} {'after switch':>12}"]
+        lines += ["", f"{'switch at s':>11}  {'from':<9} {'to':<9} {'cycles after boundary':>21} "
+                      f"{'after switch (new/old gait cycles)':>34}"]
         for t in ev.transitions:
             lat = "-" if t.latency_cycles is None else f"{t.latency_cycles:.2f}"
             st = "-" if t.settle_cycles is None else f"{t.settle_cycles:.2f}"
-            lines.append(f"{t.at_s:>11.1f}  {t.from_gait:<9} {t.to_gait:<9} {lat:>21} {st:>12}")
+            old = "-" if t.settle_cycles_old is None else f"{t.settle_cycles_old:.2f}"
+            lines.append(f"{t.at_s:>11.1f}  {t.from_gait:<9} {t.to_gait:<9} {lat:>21} {st + ' / ' + old:>34}")
     if ev.loop.get("period_ms") is not None:
         lines += ["", f"loop period {ev.loop['period_ms']:.2f} ms, jitter p99 {ev.loop['jitter_p99_ms']:.2f} ms"]
         lines += [f"  warning: {w}" for w in result.summary.get("warnings", ()) if "real-time priority" in w]

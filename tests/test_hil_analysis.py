@@ -15,8 +15,10 @@ from hil.analysis import (
     AnalysisError,
     GaitRule,
     analyze,
+    contacts_from_feet,
     controller_phases,
     debounce,
+    lift_offs,
     rotation_distance,
     settle_latency,
     synthesize,
@@ -172,3 +174,77 @@ def test_gait_diagram_png(tmp_path) -> None:
 
 def test_gaits_are_the_three_labels() -> None:
     assert GAITS == ("tripod", "tetrapod", "wave")
+
+
+def test_contact_hysteresis_keeps_a_partly_loaded_foot_down() -> None:
+    col = np.array([1.0, 0.9, 0.3, 0.2, 0.8, 0.05, 0.3, 0.4, 0.6, 1.0])
+    foot = np.repeat(col[:, None], 6, axis=1)
+    on = contacts_from_feet(foot, 0.5, 0.1)[:, 0]
+    # 0.3/0.2 is a foot carrying less (still down); below 0.1 it is off and must reach 0.5 to land again
+    assert on.tolist() == [1, 1, 1, 1, 1, 0, 0, 0, 1, 1]
+    assert contacts_from_feet(foot, 0.5)[:, 0].tolist() == [1, 1, 0, 0, 1, 0, 0, 0, 1, 1]
+
+
+@pytest.mark.parametrize("gait,period,swing", NOMINAL)
+def test_analog_contacts_with_partial_load_and_a_dragging_foot_keep_their_gait(gait, period, swing) -> None:
+    rng = np.random.default_rng(3)
+    mask = synthesize(controller_phases(period), period, 16, swing)
+    # A foot lands with its share of the body (0.6..1 of full scale for 2 steps), then carries
+    # 0.15..1 as the body shifts; a swinging foot reads < 0.08, brushing the ground (0.1..0.45)
+    # in a fifth of its samples.
+    swing_values = np.where(rng.random(mask.shape) < 0.2, rng.uniform(0.1, 0.45, mask.shape),
+                            rng.uniform(0.0, 0.08, mask.shape))
+    foot = np.where(mask, rng.uniform(0.15, 1.0, mask.shape), swing_values)
+    landing = mask & ~np.roll(mask, 1, axis=0)
+    landing |= np.roll(landing, 1, axis=0) & mask
+    foot[landing] = rng.uniform(0.6, 1.0, landing.sum())
+    foot[0] = 1.0
+    a = analyze(foot)
+    assert a.gait == gait
+    assert a.labels.count(gait) >= 0.8 * len(a.cycles)
+    # the same signal through a single 0.5 threshold loses stance all the time
+    assert analyze(foot, GaitRule(contact_off=0.5)).gait == UNKNOWN
+
+
+def _with_unloading(mask: np.ndarray, period: float, swing: int, lead: int, length: int) -> np.ndarray:
+    """Each leg also loses contact for `length` steps, `lead` steps before each of its swings."""
+    out = mask.copy()
+    for j in range(6):
+        col = mask[:, j]
+        for t in np.flatnonzero(col[:-1] & ~col[1:]) + 1:
+            a = t - lead - length
+            if a > 0:
+                out[a : a + length, j] = False
+    return out
+
+
+@pytest.mark.parametrize("gait,period,swing", NOMINAL[1:])
+def test_a_foot_unloading_just_before_its_step_is_not_a_step(gait, period, swing) -> None:
+    mask = synthesize(controller_phases(period), period, 14, swing)
+    noisy = _with_unloading(mask, period, swing, lead=4, length=int(0.6 * swing))
+    assert analyze(noisy).gait == gait
+    # without the near-swing rule the unloading counts as a second lift and no cycle is a gait
+    assert analyze(noisy, GaitRule(near_swing_fraction=0.0)).gait == UNKNOWN
+
+
+@pytest.mark.parametrize("gait,period,swing", NOMINAL)
+def test_a_leg_stepping_twice_a_cycle_is_not_a_gait(gait, period, swing) -> None:
+    mask = synthesize(controller_phases(period), period, 12, swing)
+    j = LEG_NAMES.index("L1")
+    double = mask.copy()
+    for t in np.flatnonzero(mask[:-1, j] & ~mask[1:, j]) + 1:  # a full second swing half a cycle later
+        a = int(t + period / 2)
+        double[a : a + swing, j] = False
+    a = analyze(double)
+    assert a.gait == UNKNOWN
+    assert "L1" in next(c.reason for c in a.cycles if c.reason)
+
+
+def test_near_swing_rule_keeps_regular_short_steps() -> None:
+    col = np.ones(60, dtype=bool)
+    col[[5, 6, 7, 8, 30, 31, 32, 50, 51, 52, 53]] = False  # swings of 4, 3, 4 steps a stance apart
+    lifts = lift_offs(np.repeat(col[:, None], 6, axis=1), 0.5, 0.8)[0]
+    assert lifts.tolist() == [5, 30, 50]
+    col[12:14] = False  # 2 steps off, 3 steps after a 4-step swing: the foot slipping as it lands
+    lifts = lift_offs(np.repeat(col[:, None], 6, axis=1), 0.0, 0.8)[0]
+    assert lifts.tolist() == [5, 30, 50]
