@@ -30,6 +30,26 @@ def test_fault_ends_in_the_documented_outcome(hil_run, name: str) -> None:
     assert result.capture.is_file() and result.diagram.is_file()
 
 
+def test_realtime_loop_keeps_its_period_and_jitter(hil_run) -> None:
+    result = hil_run(SCENARIOS / "realtime-floor.toml")
+    _check(result)
+    loop = result.evaluation.loop
+    assert loop["period_ms"] is not None and loop["jitter_p99_ms"] is not None
+    assert {c.name for c in result.evaluation.checks} >= {"loop period", "loop jitter"}
+
+
+def test_a_loop_bound_the_run_cannot_meet_fails_with_the_reason(hil_run) -> None:
+    scenario = load_scenario(SCENARIOS / "realtime-floor.toml")
+    strict = dataclasses.replace(
+        scenario, name="realtime-impossible", duration_s=4.0,
+        segments=tuple(dataclasses.replace(s, gait=None) for s in scenario.segments),
+        expect=dataclasses.replace(scenario.expect, loop_period_ms=(30.0, 31.0)))
+    result = hil_run(strict)
+    failed = {c.name: c.detail for c in result.evaluation.failures}
+    assert set(failed) == {"loop period"}, failed
+    assert "bounds [30, 31]" in failed["loop period"]
+
+
 def test_wrong_expectations_fail_with_the_reason(hil_run, hil_port) -> None:
     if hil_port is not None:
         pytest.skip("needs the emulator's disconnect fault")
