@@ -1,8 +1,9 @@
 """Frames per second of TerrainClassifier.classify on whole 640x360 BGR frames, one core.
 
-Usage: .venv/bin/python benchmarks/vision_speed.py [--data ../shared/data] [--frames 40]
-Models are trained on 39 terrain images per class; the frames are held-out terrain
-images resized to 640x360. Prints JSON lines and a Markdown table (medians).
+Usage: .venv/bin/python benchmarks/vision_speed.py [--data ../shared/data] [--frames 40] [--repeat 3]
+Models are trained on 39 terrain images per class; the frames are terrain images
+resized to 640x360. Everything runs on one thread (OpenCV, BLAS, OpenMP).
+Prints JSON lines and a Markdown table (medians over frames of each frame's fastest run).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
     parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     folder = load_image_folder(args.data / "terrain", verify=False)
     picks = np.linspace(0, len(folder.paths) - 1, args.frames).astype(int)
@@ -41,15 +43,22 @@ def main() -> None:
     rows = []
     with threadpool_limits(1):
         cv2.setNumThreads(1)
+        models = {}
         for name, params in CONFIGS.items():
-            params = dict(params)
-            model, _ = train_classifier(args.data / "terrain", train_per_class=39, evaluate_test=False, **params)
-            model.classify(frames[0])  # warm-up
-            latencies = []
-            for frame in frames:
-                start = time.perf_counter()
-                model.classify(frame)
-                latencies.append((time.perf_counter() - start) * 1000.0)
+            models[name], _ = train_classifier(args.data / "terrain", train_per_class=39, evaluate_test=False, **params)
+            models[name].classify(frames[0])  # warm-up
+        # configurations take turns on each frame, so machine load hits them alike;
+        # a frame's time is its fastest of --repeat runs, and medians are over frames
+        best = {name: [] for name in models}
+        for frame in frames:
+            for name, model in models.items():
+                runs = []
+                for _ in range(args.repeat):
+                    start = time.perf_counter()
+                    model.classify(frame)
+                    runs.append((time.perf_counter() - start) * 1000.0)
+                best[name].append(min(runs))
+        for name, latencies in best.items():
             median = float(np.median(latencies))
             row = {"config": name, "median_ms": median, "fps": 1000.0 / median, "p90_ms": float(np.percentile(latencies, 90))}
             print(json.dumps(row), flush=True)
