@@ -11,8 +11,10 @@ draws ``gait.png`` and prints a table (or ``--json``).
 
 Lockstep runs switch the emulator's wire time off (``--no-wire-time``): the
 57600 baud byte times only matter against a wall clock. Real-time runs ask
-the stack for SCHED_FIFO (``--rt-priority``); where that is not permitted
-the stack runs with normal scheduling and the runner warns.
+the stack for SCHED_FIFO (``--rt-priority``) and start the emulator under
+SCHED_FIFO at a lower priority (a real board answers on time whatever the
+PC does); where that is not permitted they run with normal scheduling and
+the runner warns.
 
 Camera images (``[camera] images = "auto"``): the terrain data folder —
 ``$AMOS_TERRAIN_DATA`` or ``--data``, default ../shared/data/terrain — where
@@ -65,6 +67,9 @@ BENCH_MODEL = {"features": "sift", "max_side": 240}
 CAMERA_SIZE = "320x180"
 #: SCHED_FIFO priority asked for in real-time runs (the stack falls back without privilege).
 RT_PRIORITY = 50
+#: ... and for the emulator in real-time runs, below the loop: a real MBoard answers on time
+#: whatever the PC is doing; an emulator starved by other processes would show as loop jitter.
+EMULATOR_RT_PRIORITY = 40
 #: Seconds to wait for the emulator's "ready" line.
 EMULATOR_START_S = 30.0
 _TOPIC_TRUTH = "/emulator/truth"
@@ -238,7 +243,8 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
 class Emulator:
     """The emulator as a child process; ``start`` returns its start-up lines."""
 
-    def __init__(self, scenario: Scenario, run_dir: Path, images: Path | None) -> None:
+    def __init__(self, scenario: Scenario, run_dir: Path, images: Path | None, rt_priority: int = 0) -> None:
+        self.rt_priority = rt_priority if scenario.mode == "realtime" else 0
         self.course = run_dir / "course.toml"
         self.course.write_text(scenario.course_toml(), encoding="utf-8")
         self.truth = run_dir / "truth.jsonl"
@@ -260,7 +266,11 @@ class Emulator:
 
     def start(self) -> dict[str, str]:
         self._err = open(self.stderr_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop
-        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=self._err, text=True)
+        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=self._err, text=True,
+                                     preexec_fn=_fifo(self.rt_priority) if self.rt_priority else None)
+        if self.rt_priority and os.sched_getscheduler(self.proc.pid) != os.SCHED_FIFO:
+            log.warning("the emulator runs with normal scheduling (SCHED_FIFO %d not permitted): "
+                        "its replies may come late and count as loop jitter", self.rt_priority)
         deadline = time.monotonic() + EMULATOR_START_S
         assert self.proc.stdout is not None
         while time.monotonic() < deadline:
@@ -286,6 +296,18 @@ class Emulator:
                 self.proc.wait()
         if getattr(self, "_err", None) is not None:
             self._err.close()
+
+
+def _fifo(priority: int):
+    """A preexec_fn that puts the child under SCHED_FIFO at priority, if permitted."""
+
+    def apply() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:
+            pass  # the parent sees the policy and warns
+
+    return apply
 
 
 def run_stack_process(args: Sequence[str], timeout: float) -> dict[str, Any]:
@@ -438,13 +460,15 @@ def run_scenario(
                 model = ensure_model(model or default_model(images), images, scenario.camera.image_range)
                 phases["model_s"] = time.perf_counter() - t
             t = time.perf_counter()
-            emulator = Emulator(scenario, run_dir, images)
+            emulator = Emulator(scenario, run_dir, images, rt_priority=EMULATOR_RT_PRIORITY)
             info = emulator.start()
             phases["emulator_start_s"] = time.perf_counter() - t
             args += ["--port", info.get("link", str(emulator.link))]
             if images is not None:
-                args += ["--camera", info["snapshot"] if "snapshot" in info else info["camera"],
-                         "--model", str(model)]
+                # Lockstep: a snapshot of the state the emulator waits in (the same frame on every run);
+                # real time: the MJPEG stream at its frame rate, as a real camera delivers frames.
+                source = info.get("snapshot") if scenario.mode == "lockstep" else None
+                args += ["--camera", source or info["camera"], "--model", str(model)]
         else:
             args += ["--port", port]
             if camera is not None:
