@@ -10,6 +10,7 @@ learned state in ``pipeline_``/``classes_``) whose X is a list of frames
 from __future__ import annotations
 
 import copy
+import numbers
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +20,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.pipeline import FeatureUnion, Pipeline
 from threadpoolctl import ThreadpoolController
 
-from amos.vision.encoding import BagOfWords
+from amos.vision.encoding import BagOfWords, pyramid_size
 from amos.vision.errors import ModelFormatError, VisionError
 from amos.vision.features import HueHistogram, SiftFeatures, SurfFeatures
 from amos.vision.groups import UNKNOWN, terrain_group
@@ -29,6 +30,20 @@ from amos.vision.svm import KERNELS, KernelSvm
 
 #: Feature sets: local descriptors (bag of words), the hue baseline, or both concatenated.
 FEATURES = ("sift", "surf", "hue", "sift+hue", "surf+hue")
+
+#: Deepest spatial pyramid level (level 3 is 8 x 8 cells: 85 histograms of the vocabulary).
+MAX_PYRAMID_LEVELS = 3
+
+#: The configuration chosen for object photos (caltech20) by 3-fold cross-validation on the
+#: training images only (benchmarks/vision_objects_select.py): dense SIFT, a larger
+#: vocabulary, a spatial pyramid, no blur augmentation (still photos).
+OBJECTS_CONFIG = {
+    "features": "sift",
+    "dense_step": 8,
+    "vocabulary_size": 1000,
+    "pyramid_levels": 2,
+    "blur_augment": 0,
+}
 
 #: The paper's configuration (Zenker et al. 2013): SIFT keypoints on the whole frame,
 #: k-means words, L1 histograms, RBF SVM. Kept for comparison beside the defaults.
@@ -69,6 +84,8 @@ def build_pipeline(
     hue_bins: int = 32,
     colour_weight: float = 1.0,
     blur_augment: int = 0,
+    pyramid_levels: int = 0,
+    dense_step: int | None = None,
     cv_threads: int = 1,
     seed: int = 0,
 ) -> Pipeline:
@@ -84,16 +101,23 @@ def build_pipeline(
         raise VisionError(f"unknown kernel {kernel!r}; use one of {', '.join(KERNELS)}")
     if int(vocabulary_size) < 2:
         raise VisionError(f"vocabulary_size must be at least 2, got {vocabulary_size}")
+    if not isinstance(pyramid_levels, numbers.Integral) or not 0 <= pyramid_levels <= MAX_PYRAMID_LEVELS:
+        raise VisionError(f"pyramid_levels must be an integer 0..{MAX_PYRAMID_LEVELS}, got {pyramid_levels!r}")
     local_name, _, colour = features.partition("+")
+    if dense_step is not None and (local_name != "sift" or not isinstance(dense_step, numbers.Integral) or dense_step < 1):
+        raise VisionError(f"dense_step must be a positive integer and needs SIFT features, got {dense_step!r} with {features!r}")
     hue = HueHistogram(bins=hue_bins, cv_threads=cv_threads)
     svm = ("svm", KernelSvm(kernel=kernel, C=C, gamma=gamma, seed=seed))
     if local_name == "hue":
         return Pipeline([("features", hue), svm])
+    positions = pyramid_levels > 0
     if local_name == "sift":
-        local = SiftFeatures(max_side, max_keypoints, contrast_threshold, root_sift, cv_threads)
+        local = SiftFeatures(
+            max_side, max_keypoints, contrast_threshold, root_sift, dense_step=dense_step, positions=positions, cv_threads=cv_threads
+        )
     else:
-        local = SurfFeatures(max_side, max_keypoints, hessian_threshold, cv_threads=cv_threads)
-    words = BagOfWords(vocabulary_size=vocabulary_size, power=power, seed=seed)
+        local = SurfFeatures(max_side, max_keypoints, hessian_threshold, positions=positions, cv_threads=cv_threads)
+    words = BagOfWords(vocabulary_size=vocabulary_size, power=power, pyramid_levels=pyramid_levels, seed=seed)
     if not colour:
         return Pipeline([("features", local), ("encode", words), svm])
     texture = Pipeline([("features", local), ("encode", words)])
@@ -141,6 +165,9 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
     power: histogram power normalisation; hue_bins, colour_weight: colour part;
     blur_augment: train also on one copy of each frame motion-blurred over
     4..blur_augment pixels in a random direction (0 or 1: off);
+    pyramid_levels: spatial pyramid of word histograms over 1x1 + 2x2 + ...
+    cells (0: one histogram of the whole frame); dense_step: SIFT on a grid
+    every dense_step pixels at four scales instead of detected keypoints (None);
     cv_threads: OpenCV, BLAS and OpenMP threads (1 leaves the
     other core to the control loop); seed: k-means and folds.
 
@@ -167,6 +194,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         hue_bins: int = 32,
         colour_weight: float = 1.0,
         blur_augment: int = 15,
+        pyramid_levels: int = 0,
+        dense_step: int | None = None,
         cv_threads: int = 1,
         seed: int = 0,
     ):
@@ -184,6 +213,8 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         self.hue_bins = hue_bins
         self.colour_weight = colour_weight
         self.blur_augment = blur_augment
+        self.pyramid_levels = pyramid_levels
+        self.dense_step = dense_step
         self.cv_threads = cv_threads
         self.seed = seed
 
@@ -348,7 +379,7 @@ def _check_shapes(path, svm: KernelSvm, encoder: BagOfWords | None, model: Terra
     if encoder is not None:
         vocab = encoder.vocabulary_
         words = model.vocabulary_size
-        expected_dim = words + (model.hue_bins + 1 if "+" in model.features else 0)
+        expected_dim = pyramid_size(words, model.pyramid_levels) + (model.hue_bins + 1 if "+" in model.features else 0)
         if vocab.ndim != 2 or vocab.shape[0] != words or not np.isfinite(vocab).all():
             problems.append("vocabulary does not match vocabulary_size")
         if dim != expected_dim:

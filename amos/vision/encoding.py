@@ -1,4 +1,5 @@
-"""Bag of visual words: a k-means vocabulary and normalised word histograms."""
+"""Bag of visual words: a k-means vocabulary and normalised word histograms, optionally
+over a spatial pyramid (Lazebnik, Schmid, Ponce 2006)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,35 @@ def nearest_word(descriptors: np.ndarray, vocabulary: np.ndarray) -> np.ndarray:
     return np.argmin(d2, axis=1)
 
 
+def pyramid_size(vocabulary_size: int, levels: int) -> int:
+    """Row length of a pyramid of ``levels`` above the whole frame: K (1 + 4 + ... + 4^levels)."""
+    return vocabulary_size * sum(4**level for level in range(levels + 1))
+
+
+def word_histogram(words: np.ndarray, xy: np.ndarray | None, vocabulary_size: int, levels: int = 0, power: float = 1.0) -> np.ndarray:
+    """float64 (pyramid_size(K, levels),) histogram of int (N,) ``words``, N ≥ 1.
+
+    Level l cuts the frame into 2^l x 2^l cells (row-major, ``xy`` float (N, 2)
+    in [0, 1), needed when ``levels`` > 0) with one K-word histogram per cell;
+    each level is normalised by N and weighted as in Lazebnik et al. (1/2^L for
+    levels 0 and 1, doubling up to 1/2 at level L), and the row sums to 1.
+    ``power`` < 1 is applied to the row before renormalising.
+    """
+    parts = []
+    for level in range(levels + 1):
+        cells = 2**level
+        cell = 0 if level == 0 else (xy[:, 1] * cells).astype(np.int64) * cells + (xy[:, 0] * cells).astype(np.int64)
+        counts = np.bincount(cell * vocabulary_size + words, minlength=cells * cells * vocabulary_size)
+        weight = 1.0 / 2 ** (levels - max(level, 1) + 1) if levels else 1.0
+        parts.append(weight * counts / len(words))
+    hist = np.concatenate(parts)
+    hist /= hist.sum()
+    if power != 1.0:
+        hist = hist**power
+        hist /= hist.sum()
+    return hist
+
+
 class BagOfWords(TransformerMixin, BaseEstimator):
     """Descriptor lists → float64 (n_frames, vocabulary_size) word histograms.
 
@@ -23,9 +53,12 @@ class BagOfWords(TransformerMixin, BaseEstimator):
     (sampled with ``seed``) into ``vocabulary_size`` words with
     MiniBatchKMeans. Histograms are L1-normalised; ``power`` < 1 applies a
     power (e.g. 0.5 Hellinger) before renormalising. A frame with no
-    descriptors gives an all-zero row.
+    descriptors gives an all-zero row. ``pyramid_levels`` > 0: the
+    descriptors carry their positions in two last columns (extractors with
+    ``positions=True``) and each frame gives the spatial pyramid of
+    :func:`word_histogram`, ``pyramid_size(vocabulary_size, pyramid_levels)`` values.
 
-    Learned: ``vocabulary_`` float32 (K, D).
+    Learned: ``vocabulary_`` float32 (K, D) (D without the position columns).
     """
 
     def __init__(
@@ -33,17 +66,30 @@ class BagOfWords(TransformerMixin, BaseEstimator):
         vocabulary_size: int = 400,
         max_descriptors: int = 100_000,
         power: float = 1.0,
+        pyramid_levels: int = 0,
         seed: int = 0,
         progress: bool = False,
     ):
         self.vocabulary_size = vocabulary_size
         self.max_descriptors = max_descriptors
         self.power = power
+        self.pyramid_levels = pyramid_levels
         self.seed = seed
         self.progress = progress
 
+    def _split(self, desc) -> tuple[np.ndarray, np.ndarray | None]:
+        """Descriptors float32 (N, D) and positions (N, 2) (None without a pyramid)."""
+        desc = np.asarray(desc, np.float32)
+        if not self.pyramid_levels:
+            return desc, None
+        if desc.ndim != 2 or desc.shape[1] < 3:
+            raise VisionError("a spatial pyramid needs keypoint positions: use an extractor with positions=True")
+        return desc[:, :-2], desc[:, -2:]
+
     def fit(self, X, y=None):
-        stacked = np.vstack([np.asarray(d, np.float32) for d in X if len(d)]) if any(len(d) for d in X) else None
+        if int(self.pyramid_levels) < 0:
+            raise VisionError(f"pyramid_levels must be 0 or more, got {self.pyramid_levels}")
+        stacked = np.vstack([self._split(d)[0] for d in X if len(d)]) if any(len(d) for d in X) else None
         if stacked is None or len(stacked) < self.vocabulary_size:
             n = 0 if stacked is None else len(stacked)
             raise VisionError(
@@ -64,15 +110,12 @@ class BagOfWords(TransformerMixin, BaseEstimator):
 
     def transform(self, X) -> np.ndarray:
         vocabulary = self.vocabulary_
-        out = np.zeros((len(X), len(vocabulary)))
-        for row, desc in enumerate(X):
-            if len(desc):
+        out = np.zeros((len(X), pyramid_size(len(vocabulary), self.pyramid_levels)))
+        for row, raw in enumerate(X):
+            if len(raw):
+                desc, xy = self._split(raw)
                 if desc.shape[1] != vocabulary.shape[1]:
                     raise VisionError(f"descriptors have {desc.shape[1]} values, the vocabulary {vocabulary.shape[1]}")
-                counts = np.bincount(nearest_word(np.asarray(desc, np.float32), vocabulary), minlength=len(vocabulary))
-                hist = counts / counts.sum()
-                if self.power != 1.0:
-                    hist = hist**self.power
-                    hist /= hist.sum()
-                out[row] = hist
+                words = nearest_word(desc, vocabulary)
+                out[row] = word_histogram(words, xy, len(vocabulary), self.pyramid_levels, self.power)
         return out

@@ -20,8 +20,11 @@ from amos.vision.errors import ModelFormatError, VisionError
 
 #: Written into every file; a file without it is not ours.
 FORMAT = "amos-vision-model"
-#: Bumped when the layout changes; files of other versions are refused.
-FORMAT_VERSION = 1
+#: Bumped when the layout changes; written into every file. Version 2 added the
+#: ``pyramid_levels`` and ``dense_step`` parameters (version 1 files have neither: both off).
+FORMAT_VERSION = 2
+#: Versions this amos reads; files of other versions are refused.
+READABLE_VERSIONS = (1, 2)
 #: Largest total uncompressed size read (a model is a few MB; this stops zip bombs).
 MAX_BYTES = 512 * 1024 * 1024
 #: Array dtypes a model may contain (no object arrays).
@@ -81,9 +84,10 @@ def read_model(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
         meta = None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ModelFormatError(f"{path} is not an amos vision model (foreign metadata)")
-    if meta.get("version") != FORMAT_VERSION:
+    if meta.get("version") not in READABLE_VERSIONS:
         raise ModelFormatError(
-            f"{path} has model format version {meta.get('version')!r}; this amos reads {FORMAT_VERSION}: retrain it"
+            f"{path} has model format version {meta.get('version')!r}; this amos reads "
+            f"{', '.join(map(str, READABLE_VERSIONS))}: retrain it"
         )
     for name, a in arrays.items():
         if a.dtype.kind not in ALLOWED_KINDS:
