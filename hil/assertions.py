@@ -14,9 +14,12 @@ Definitions:
   triggered it) to the first of two consecutive cycles of the new gait, in
   cycles of the new gait (``settle_cycles_old``: in cycles of the old gait,
   its median period over the last three cycles before the switch);
-  ``latency_cycles`` count from the body crossing the
-  boundary it belongs to (negative: settled before the body got there — the
-  camera looks ahead);
+  ``latency_cycles`` count from the body crossing the boundary it belongs to
+  (negative: settled before the body got there — the camera looks ahead),
+  checked against ``max_transition_cycles`` at every boundary; the switch out
+  of the start gait into the first segment's gait crosses no boundary (and
+  includes the delay lines filling from zero), so it is only reported: the
+  first segment's gait check covers it;
 - a segment's observed gait: the majority label of its cycles once settled,
   i.e. after the transition into it settled and before the next switch;
 - energy per metre (paper eq. 1): Σ I·5 V·Δt over the span / distance walked
@@ -251,7 +254,7 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
             settle_cycles=settle, boundary_m=starts_m[seg] if seg is not None else None,
             settle_cycles_old=settle_old,
         ))
-        if seg is not None:
+        if seg:  # the first segment has no boundary: the start-up is checked by its gait alone
             ok = latency is not None and latency <= exp.max_transition_cycles
             checks.append(Check(
                 f"transition {old}→{new} at {starts_m[seg]:g} m", ok,
