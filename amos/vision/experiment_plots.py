@@ -218,7 +218,7 @@ def render(out_dir: str | Path) -> list[Path]:
     _accuracy_plot(
         blur,
         configs,
-        "linear motion blur of the test frames [px] (trained on sharp frames)",
+        "linear motion blur of the test frames [px]",
         f"Accuracy under motion blur (terrain, {plan['confusion_train_per_class']} training images per class)",
         out / FIGURES[5],
         None,
@@ -363,6 +363,13 @@ def _report(run: dict, rows: dict, classes: dict, training: dict, blur: dict, co
     paper_params = run["paper_config"]
     default_params = configs[DEFAULT]
     differs = {k: v for k, v in default_params.items() if configs["sift"].get(k) != v and k not in ("seed",)}
+    blurred = [_label(n, configs) for n, p in configs.items() if p.get("blur_augment", 0) > 1]
+    augmented = (
+        "Trained on sharp frames, except " + ", ".join(blurred) + ", which also trains on one copy of each training frame "
+        f"blurred over 4..{max(configs[n].get('blur_augment', 0) for n in configs)} px in a random direction (`blur_augment`)."
+        if blurred
+        else "All are trained on sharp frames."
+    )
     inherited = ", ".join(f"`{k}={configs['sift'][k]}`" for k in ("vocabulary_size", "C", "hessian_threshold") if k in configs["sift"])
     data = run["datasets"]
     minutes = run["seconds"] / 60.0
@@ -431,7 +438,7 @@ and probabilities), second of two calls per frame, test frames of the
 
 The robot classifies while walking. The held-out terrain frames are blurred with a
 linear kernel (vertical, the direction the ground moves in the image) of the given
-length; the models are those of Fig. 9, trained on sharp frames.
+length; the models are those of Fig. 9. {augmented}
 
 ![Motion blur](blur.png)
 
