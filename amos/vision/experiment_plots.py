@@ -389,7 +389,7 @@ differs from the paper's SIFT configuration in `{json.dumps(differs)}`).
 - Data: terrain `{data['terrain']['root']}` ({data['terrain']['images']} images, {len(data['terrain']['classes'])} classes);
   objects `{data['objects']['root']}` ({data['objects']['images']} images, {len(data['objects']['classes'])} classes).
 - Splits follow file order and are seeded (seed {plan['seed']} + repeat). Terrain: each class in
-  {plan['n_blocks']} contiguous blocks, one held out for testing (a different block per repeat),
+  {plan['n_blocks']} contiguous blocks, one held out for testing (chosen per class with the repeat's seed),
   {plan['gap']} frames dropped on each side of it, the training images spread evenly over the rest
   ({plan['train_repeats']} repeats). Objects: a contiguous block of {plan['objects_train_per_class']} files
   per class trains, the rest test; class subsets are nested seeded draws ({plan['class_repeats']} repeats).
