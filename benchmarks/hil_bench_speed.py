@@ -3,7 +3,9 @@
 Lockstep: each scenario runs --repeats times through hil.runner.run_scenario
 (emulator without wire time, the stack as its own process); reported are
 the whole run's wall time, the stack process's, the stack's own run time
-(classifier start + loop) and the per-classification latency.
+(classifier start + loop), the CPU seconds of the stack (with its classifier
+process) and of the emulator — which do not depend on the machine's load —
+and the per-classification latency.
 Real time: realtime-floor.toml with the runner's SCHED_FIFO requests (stack
 loop and emulator) and with normal scheduling for both: median period, p99 and max |period −
 37.2 ms|, classifications per second.
@@ -39,14 +41,16 @@ def main() -> None:
     print(f"{time.strftime('%Y-%m-%d %H:%M')}, load {os.getloadavg()[0]:.1f}")
     with tempfile.TemporaryDirectory() as tmp:
         runs = Path(tmp)
-        print("\n| scenario | sim s | steps | run wall s | stack process s | stack run s | classify ms | passed | load |")
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("\n| scenario | sim s | steps | run wall s | stack process s | stack run s | stack CPU s | "
+              "emulator CPU s | classify ms | passed | load |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for name in filter(None, args.lockstep.split(",")):
             for _ in range(args.repeats):
                 r = runner.run_scenario(SCENARIOS / f"{name}.toml", runs_dir=runs)
                 cls = [m.message["latency_ms"] for m in read_capture(r.capture).topic("/vision/classification")]
                 print(f"| {name} | {r.scenario.duration_s:g} | {r.summary['steps']} | {r.wall_s:.2f} | "
-                      f"{r.phases['stack_process_s']:.2f} | {r.phases['stack_run_s']:.2f} | {_median(cls)} | "
+                      f"{r.phases['stack_process_s']:.2f} | {r.phases['stack_run_s']:.2f} | "
+                      f"{r.phases['stack_cpu_s']:.2f} | {r.phases.get('emulator_cpu_s', float('nan')):.2f} | {_median(cls)} | "
                       f"{r.passed} | {os.getloadavg()[0]:.1f} |", flush=True)
         print("\n| scenario | scheduling | period median ms | jitter p99 ms | jitter max ms | overruns | "
               "classifications/s | passed | load |")

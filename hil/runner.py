@@ -32,6 +32,7 @@ import hashlib
 import json
 import logging
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -91,7 +92,8 @@ class BenchResult:
     capture: Path
     diagram: Path
     wall_s: float
-    #: Wall seconds of the run's phases (model_s, emulator_start_s, stack_process_s, stack_run_s, check_s).
+    #: Wall seconds of the run's phases (model_s, emulator_start_s, stack_process_s, stack_run_s,
+    #: check_s) and CPU seconds of the stack (with its classifier process) and the emulator.
     phases: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -286,6 +288,14 @@ class Emulator:
         raise RunnerError(f"the emulator did not start: {err[-1] if err else 'no output'} "
                           f"(command: {' '.join(self.cmd)})")
 
+    def cpu_s(self) -> float | None:
+        """CPU seconds (user + system) the running emulator has used so far; None when unknown."""
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (AttributeError, OSError, ValueError, IndexError):
+            return None
+
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
             self.proc.terminate()
@@ -479,11 +489,17 @@ def run_scenario(
                 args += ["--camera", camera, "--model", str(model)]
         budget = scenario.duration_s * (1.5 if scenario.mode == "realtime" else 1.0) + 300
         t = time.perf_counter()
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
         summary = run_stack_process(args, timeout=budget)
         phases["stack_process_s"] = time.perf_counter() - t
         phases["stack_run_s"] = float(summary.get("wall_s") or 0.0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the stack and its classifier process
+        phases["stack_cpu_s"] = after.ru_utime + after.ru_stime - children.ru_utime - children.ru_stime
     finally:
         if emulator is not None:
+            cpu = emulator.cpu_s()
+            if cpu is not None:
+                phases["emulator_cpu_s"] = cpu
             emulator.stop()
     for warning in summary.get("warnings", ()):
         if "real-time priority" in warning:
