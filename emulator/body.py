@@ -79,9 +79,19 @@ FOOT_DAMPING_N_S_M = 60.0
 #: whatever share of the weight it carries.
 PLUNGER_M = 0.008
 PLUNGER_N = 3.0
-#: Stick–slip spring of a foot to its anchor on the ground.
-ANCHOR_STIFFNESS_N_M = 4000.0
-ANCHOR_DAMPING_N_S_M = 40.0
+#: Stick–slip spring of a foot to its anchor on the ground: the compliance
+#: of the leg along the stroke (TC servo position loop and gear backlash, a
+#: few degrees under a newton-metre, and the plastic leg) in series with the
+#: pad. Soft enough that stance legs whose TC sweeps disagree share the load
+#: elastically, so the body walks at about the mean of their stroke speeds
+#: instead of being held back by the slowest foot slipping.
+ANCHOR_STIFFNESS_N_M = 600.0
+ANCHOR_DAMPING_N_S_M = 20.0
+#: Time over which yielding soil responds to a foot's sweep speed (the
+#: servos follow each 0.0372 s command in a burst, which the soil averages).
+SHEAR_TIME_S = 0.05
+#: Time over which repeated fast sweeps loosen (and a calm gait lets settle) the soil bed.
+BED_TIME_S = 1.0
 #: TC joint positions on the torso (body frame, m), in LEG_NAMES order.
 HIP_X_M = np.array([0.12, 0.0, -0.12, 0.12, 0.0, -0.12])
 HIP_Z_M = -TORSO_HEIGHT_M / 2
@@ -183,6 +193,9 @@ class Robot:
         self._in_contact = np.zeros(6, dtype=bool)
         self._anchor_x = np.zeros(6)
         self._sink = np.zeros(6)
+        self._loosened = np.zeros(6)  # slip fraction of each footprint's soil
+        self._bed = 0.0  # loosened fraction of the soil bed under the robot
+        self._shear_rate = np.zeros(6)  # each foot's sweep speed, low-passed (m/s)
         self._load = np.zeros(6)  # normal force per foot, last substep
         self._t = 0.0
         self._energy = 0.0
@@ -244,11 +257,12 @@ class Robot:
         px = torso.position.x + arm[:, 0]
         pz = torso.position.y + arm[:, 1]
         stroke = stroke_b @ rot.T
+        push = jac[:, 0, 0] * qdot[:, 0]  # the TC sweep's part of the stroke (body x)
         w = torso.angular_velocity
         vx = torso.velocity.x - w * arm[:, 1] + stroke[:, 0]
         vz = torso.velocity.y + w * arm[:, 0] + stroke[:, 1]
 
-        fx, fz, load = self._foot_forces(dt, px, pz, vx, vz, stroke[:, 0])
+        fx, fz, load = self._foot_forces(dt, px, pz, vx, vz, stroke[:, 0], push)
         self._load = load
         torso.force = (float(fx.sum()), float(fz.sum()))
         torso.torque = float((arm[:, 0] * fz - arm[:, 1] * fx).sum())
@@ -263,7 +277,7 @@ class Robot:
         self._energy += self._current * SUPPLY_V * dt
 
     def _foot_forces(self, dt: float, px: np.ndarray, pz: np.ndarray, vx: np.ndarray, vz: np.ndarray,
-                     stroke_x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     stroke_x: np.ndarray, push: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ground forces on the feet (world frame) and each foot's normal load: three float64 (6,)."""
         ground = self._ground
         cell, height, model = ground.lookup(px)
@@ -295,16 +309,25 @@ class Robot:
         anchor = self._anchor_x
         anchor[new] = px[new]
         weight = TOTAL_MASS_KG * GRAVITY
-        speed = np.abs(stroke_x)
-        slip = np.minimum(
-            _P["slip_max"][model],
-            _P["slip_per_speed_s_m"][model] * np.maximum(speed - _P["slip_onset_m_s"][model], 0.0)
-            + _P["slip_per_load"][model] * fn / weight,
-        )
+        # A loaded foot's sweep shears the soil; the soil responds to its rate over SHEAR_TIME_S.
+        rate = self._shear_rate
+        rate += min(dt / SHEAR_TIME_S, 1.0) * (np.where(pad > 0, np.abs(push), 0.0) - rate)
+        speed = rate
+        # Soil sheared past its yield by a fast sweep stays loosened under the footprint until the foot lifts.
+        loose = self._loosened
+        loose[~touching | new] = 0.0
+        sheared = _P["slip_per_speed_s_m"][model] * np.maximum(speed - _P["slip_onset_m_s"][model], 0.0)
+        sheared = np.where(touching, np.minimum(sheared, _P["slip_max"][model]), 0.0)
+        np.maximum(loose, sheared, out=loose)
+        # Repeated fast sweeps loosen the bed the robot stands on: every footprint in it starts loosened.
+        self._bed += min(dt / BED_TIME_S, 1.0) * (float(sheared.max()) - self._bed)
+        np.maximum(loose, np.where(touching & np.isfinite(bearing), self._bed, 0.0), out=loose)
+        slip = np.minimum(_P["slip_max"][model], loose + _P["slip_per_load"][model] * fn / weight)
         flow = np.where(touching, slip * stroke_x * dt, 0.0)
         anchor += flow
-        ft = -ANCHOR_STIFFNESS_N_M * (px - anchor) - ANCHOR_DAMPING_N_S_M * vx
-        limit = _P["friction"][model] * fn
+        # Damping acts on the foot's speed over its anchor (the soil under it may be flowing).
+        ft = -ANCHOR_STIFFNESS_N_M * (px - anchor) - ANCHOR_DAMPING_N_S_M * (vx - flow / dt)
+        limit = _P["friction"][model] * (1.0 - loose) * fn  # loosened soil has lost its shear strength
         sliding = touching & (np.abs(ft) > limit)
         ft = np.where(touching, np.clip(ft, -limit, limit), 0.0)
         moved = np.where(sliding, px + ft / ANCHOR_STIFFNESS_N_M - anchor, 0.0)

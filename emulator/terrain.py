@@ -75,7 +75,7 @@ class GroundModel:
 GROUND_MODELS: dict[str, GroundModel] = {
     "stiff": GroundModel("stiff", friction=1.0),
     "loose": GroundModel(
-        "loose", friction=0.7, slip_per_speed_s_m=3.0, slip_per_load=0.3, slip_max=0.9,
+        "loose", friction=0.7, slip_per_speed_s_m=25.0, slip_onset_m_s=0.165, slip_per_load=0.3, slip_max=0.9,
         stiffness_N_m=2500.0, bearing_N_m=4000.0, dig_per_m=0.05, sink_max_m=0.03,
         plough_N_s_m2=800.0,
     ),

@@ -85,15 +85,14 @@ def test_sweep_cli_errors_are_one_line():
     assert done.stderr.strip().count("\n") == 0 and "--c" in done.stderr
 
 
-ROUGH_MISS = pytest.mark.xfail(strict=True, reason="rough ground is not calibrated yet: the tripod still beats the tetrapod")
-LOOSE_MISS = pytest.mark.xfail(
-    strict=True, reason="loose ground not recalibrated for the explicit foot contact model: the tripod beats the wave")
+ROUGH_MISS = pytest.mark.xfail(
+    strict=True, reason="rough ground is not calibrated: the tripod still beats the tetrapod (RESULTS-emulator-energy.md)")
 
 
 @needs_controller
 @pytest.mark.parametrize(
     "group, better, worse",
-    [("stiff", 0.19, 0.04), pytest.param("loose", 0.04, 0.19, marks=LOOSE_MISS), ("vegetated", 0.19, 0.06),
+    [("stiff", 0.19, 0.04), ("loose", 0.04, 0.19), ("loose", 0.04, 0.06), ("vegetated", 0.19, 0.06),
      pytest.param("rough", 0.06, 0.19, marks=ROUGH_MISS)],
 )
 def test_the_right_gait_wins_on_each_ground(group, better, worse):
