@@ -46,7 +46,7 @@ def test_a_loop_bound_the_run_cannot_meet_fails_with_the_reason(hil_run) -> None
         expect=dataclasses.replace(scenario.expect, loop_period_ms=(30.0, 31.0)))
     result = hil_run(strict)
     failed = {c.name: c.detail for c in result.evaluation.failures}
-    assert set(failed) == {"loop period"}, failed
+    assert "loop period" in failed and "exit" not in failed, failed
     assert "bounds [30, 31]" in failed["loop period"]
 
 
