@@ -175,7 +175,7 @@ def image_source(scenario: Scenario, work: Path = MODELS_DIR, data: Path | None 
     if images == "auto":
         log.warning("no terrain images at %s: using generated textures", folder)
     if images in ("auto", "generated"):
-        return generated_textures(work / "textures")
+        return generated_textures(work / "textures", TEXTURES_PER_CLASS)
     path = Path(images)
     if not path.is_absolute() and scenario.path is not None:
         path = scenario.path.parent / path

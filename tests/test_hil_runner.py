@@ -1,0 +1,65 @@
+"""Runner pieces: where the camera images and the model come from, the emulator's command line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import hil.runner as runner
+from hil.scenario import load_scenario, parse_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "hil" / "scenarios"
+AUTO = parse_scenario({"duration_s": 1.0, "segment": [{"terrain": "floor", "length_m": 1.0}]})
+
+
+def test_terrain_data_option_then_environment_then_shared(monkeypatch, tmp_path: Path) -> None:
+    monkeypatch.delenv(runner.DATA_ENV, raising=False)
+    assert runner.terrain_data() == runner.SHARED_TERRAIN
+    monkeypatch.setenv(runner.DATA_ENV, str(tmp_path / "env"))
+    assert runner.terrain_data() == tmp_path / "env"
+    assert runner.terrain_data(tmp_path / "opt") == tmp_path / "opt"
+
+
+def test_auto_images_without_terrain_data_are_generated_textures_made_once(monkeypatch, tmp_path: Path) -> None:
+    monkeypatch.setenv(runner.DATA_ENV, str(tmp_path / "nowhere"))
+    monkeypatch.setattr(runner, "TEXTURES_PER_CLASS", 5)
+    images = runner.image_source(AUTO, work=tmp_path)
+    assert images == tmp_path / "textures"
+    classes = sorted(p.name for p in images.iterdir())
+    assert {"floor", "gravel", "sand", "grass"} <= set(classes)
+    assert all(len(list((images / c).iterdir())) == 5 for c in classes)
+    stamp = (images / "floor").stat().st_mtime_ns
+    assert runner.image_source(AUTO, work=tmp_path) == images and (images / "floor").stat().st_mtime_ns == stamp
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".textures-")]  # no half-made folder left
+
+
+def test_auto_images_use_the_terrain_folder_where_it_exists(monkeypatch, tmp_path: Path) -> None:
+    (tmp_path / "data" / "floor").mkdir(parents=True)
+    monkeypatch.setenv(runner.DATA_ENV, str(tmp_path / "data"))
+    assert runner.image_source(AUTO, work=tmp_path) == tmp_path / "data"
+    none = parse_scenario({"duration_s": 1.0, "camera": {"images": "none"},
+                           "segment": [{"terrain": "floor", "length_m": 1.0}]})
+    assert runner.image_source(none, work=tmp_path) is None
+
+
+def test_one_model_per_image_source(tmp_path: Path) -> None:
+    assert runner.default_model(runner.SHARED_TERRAIN).name == "bench-terrain.npz"
+    assert runner.default_model(runner.MODELS_DIR / "textures").name == "bench-generated.npz"
+    a, b = runner.default_model(tmp_path / "a" / "imgs"), runner.default_model(tmp_path / "b" / "imgs")
+    assert a != b and a.name.startswith("bench-imgs-")
+
+
+def test_emulator_command_per_mode(tmp_path: Path) -> None:
+    lockstep = runner.Emulator(load_scenario(SCENARIOS / "fig12a.toml"), tmp_path, tmp_path, rt_priority=40)
+    assert "--no-wire-time" in lockstep.cmd and lockstep.rt_priority == 0
+    assert lockstep.cmd[lockstep.cmd.index("--camera-size") + 1] == runner.CAMERA_SIZE
+    realtime = runner.Emulator(load_scenario(SCENARIOS / "realtime-floor.toml"), tmp_path, tmp_path, rt_priority=40)
+    assert "--no-wire-time" not in realtime.cmd and realtime.rt_priority == 40
+
+
+def test_a_model_that_cannot_be_trained_is_a_runner_error(tmp_path: Path) -> None:
+    (tmp_path / "data" / "floor").mkdir(parents=True)
+    with pytest.raises(runner.RunnerError, match="cannot train a terrain model"):
+        runner.ensure_model(tmp_path / "m.npz", tmp_path / "data", None)
+    assert not (tmp_path / "m.npz").exists()
