@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from amos.vision import PAPER_CONFIG, block_split, load_image_folder, run_config
+from amos.vision import OBJECTS_CONFIG, PAPER_CONFIG, block_split, load_image_folder, run_config
 from amos.vision.images import motion_blur, read_image
 
 DEFAULT = {"features": "sift"}
@@ -50,6 +50,8 @@ CASES = [
     ("terrain-all-sift+hue-blur10", "terrain", {}, {"features": "sift+hue"}, blur10),
     ("objects-30-sift", "caltech20", {}, DEFAULT, None),
     ("objects-30-sift-paper", "caltech20", {}, PAPER, None),
+    # chosen by 3-fold CV on the training images only (benchmarks/vision_objects_select.py)
+    ("objects-30-sift-objects", "caltech20", {}, dict(OBJECTS_CONFIG), None),
     ("objects-30-surf", "caltech20", {}, {"features": "surf"}, None),
     ("objects-30-hue", "caltech20", {}, {"features": "hue"}, None),
 ]

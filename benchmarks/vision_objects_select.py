@@ -1,6 +1,6 @@
 """Choose the object-photo (caltech20) SIFT configuration by 3-fold cross-validation on the training images only.
 
-Usage: .venv/bin/python benchmarks/vision_objects_select.py [--data ../shared/data]
+Usage: .venv/bin/python benchmarks/vision_objects_select.py [--data ../shared/data] [--extractors keypoints,dense8] [--cs 10,100]
 
 The split is that of benchmarks/vision_accuracy.py (10 blocks per class, 6
 test, 30 training images per class); its test blocks are never read. The 30
@@ -45,7 +45,11 @@ def log(message: str) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
+    parser.add_argument("--extractors", default=",".join(EXTRACTORS), help=f"comma-separated, of {', '.join(EXTRACTORS)}")
+    parser.add_argument("--cs", default=",".join(f"{c:g}" for c in CS), help="SVM C values")
     args = parser.parse_args()
+    extractors = {name: EXTRACTORS[name] for name in args.extractors.split(",")}
+    cs = tuple(float(c) for c in args.cs.split(","))
     folder = load_image_folder(args.data / "caltech20")
     labels = np.asarray(folder.labels)
     train = block_split(folder.labels, **OBJECTS_SPLIT).train  # the test blocks are not touched below
@@ -56,7 +60,7 @@ def main() -> None:
     rows = []
     with threadpool_limits(1):
         cv2.setNumThreads(1)
-        for name, step in EXTRACTORS.items():
+        for name, step in extractors.items():
             extractor = SiftFeatures(dense_step=step, positions=True)
             start = time.perf_counter()
             cache = {int(i): extractor.extract(cv2.imread(folder.paths[i])) for i in train}
@@ -73,7 +77,7 @@ def main() -> None:
                         def rows_of(idx):
                             return np.array([word_histogram(*assigned[int(i)], words_n, levels) for i in idx])
                         x_fit, x_val = rows_of(fit_idx), rows_of(val_idx)
-                        for c_value in CS:
+                        for c_value in cs:
                             svm = KernelSvm(kernel="chi2", C=c_value, seed=0).fit(x_fit, labels[fit_idx])
                             accuracy = float(np.mean(svm.predict(x_val) == labels[val_idx]))
                             scores.setdefault((words_n, levels, c_value), []).append(accuracy)

@@ -1,6 +1,6 @@
 """Frames per second of TerrainClassifier.classify on whole 640x360 BGR frames, one core.
 
-Usage: .venv/bin/python benchmarks/vision_speed.py [--data ../shared/data] [--frames 40] [--repeat 3]
+Usage: .venv/bin/python benchmarks/vision_speed.py [--data ../shared/data] [--frames 40] [--repeat 3] [--only NAME ...]
 Models are trained on 39 terrain images per class; the frames are terrain images
 resized to 640x360. Everything runs on one thread (OpenCV, BLAS, OpenMP).
 Prints JSON lines and a Markdown table (medians over frames of each frame's fastest run).
@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from amos.vision import PAPER_CONFIG, train_classifier
+from amos.vision import OBJECTS_CONFIG, PAPER_CONFIG, train_classifier
 from amos.vision.data import load_image_folder
 from amos.vision.images import read_image
 
@@ -28,6 +28,7 @@ CONFIGS = {
     "surf": {"features": "surf"},
     "hue": {"features": "hue"},
     "sift+hue": {"features": "sift+hue"},
+    "sift (objects: dense 8 px; 1000 words; pyramid 2)": dict(OBJECTS_CONFIG),
 }
 
 
@@ -36,7 +37,9 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--only", action="append", default=[], help="a configuration name; repeat for more (default: all)")
     args = parser.parse_args()
+    only = set(args.only)
     folder = load_image_folder(args.data / "terrain", verify=False)
     picks = np.linspace(0, len(folder.paths) - 1, args.frames).astype(int)
     frames = [cv2.resize(read_image(folder.paths[i]), (640, 360), interpolation=cv2.INTER_LINEAR) for i in picks]
@@ -45,6 +48,8 @@ def main() -> None:
         cv2.setNumThreads(1)
         models = {}
         for name, params in CONFIGS.items():
+            if only and name not in only:
+                continue
             models[name], _ = train_classifier(args.data / "terrain", train_per_class=39, evaluate_test=False, **params)
             models[name].classify(frames[0])  # warm-up
         # configurations take turns on each frame, so machine load hits them alike;

@@ -6,6 +6,7 @@ kernel SVM with per-class probabilities, as one scikit-learn estimator.
 
 from amos.vision.classifier import (
     FEATURES,
+    OBJECTS_CONFIG,
     PAPER_CONFIG,
     Classification,
     TerrainClassifier,
@@ -27,6 +28,7 @@ from amos.vision.training import (
 
 __all__ = [
     "FEATURES",
+    "OBJECTS_CONFIG",
     "PAPER_CONFIG",
     "TERRAIN_GROUPS",
     "UNKNOWN",
