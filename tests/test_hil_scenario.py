@@ -51,7 +51,7 @@ def test_fig12a_is_sand_gravel_floor_wave_tetrapod_tripod() -> None:
     s = load_scenario(SCENARIOS / "fig12a.toml")
     assert [(x.terrain, x.gait) for x in s.segments] == [
         ("sand", "wave"), ("gravel", "tetrapod"), ("floor", "tripod")]
-    assert s.mode == "lockstep" and s.boundaries_m() == [1.0, 1.8]
+    assert s.mode == "lockstep" and s.boundaries_m() == [1.0, 2.0]
 
 
 def test_minimal_scenario_has_defaults() -> None:
