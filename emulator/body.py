@@ -13,9 +13,12 @@ the ground through an explicit contact model, evaluated every substep:
 - ground yield: where the GroundModel is not rigid the ground under a loaded
   foot sinks plastically (it does not spring back, so it does not delay the
   lift-off), deeper under more load and the more the foot slips;
-- tangential: stick–slip, a stiff spring to the foot's anchor on the ground,
+- tangential: stick–slip, a spring to the foot's anchor on the ground (the
+  leg's compliance along the stroke, so stance legs whose sweeps disagree
+  share the load and the body walks at about the mean of their strokes),
   limited by Coulomb friction; yielding soil moves the anchor back while the
-  foot pushes;
+  foot pushes; on loose soil a fast sweep loosens the footprint (and, repeated,
+  the bed under the robot): it flows back with the foot and loses friction;
 - stones: a foot meets the rounded corner or the face of a higher
   neighbouring cell, frictionless, so it rides up low steps and catches on
   high ones;

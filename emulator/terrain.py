@@ -12,14 +12,17 @@ What a foot feels, per group (the parameters are GroundModel fields):
 - loose: the soil yields plastically under a loaded foot (sinkage = load /
   bearing modulus, plus digging: sinkage grows with the distance the foot
   slips), and under a pushing foot it flows backwards at a slip fraction of
-  the foot's stroke speed that grows with stroke speed and load. A foot below
+  its stroke. A sweep faster than slip_onset loosens the footprint (slip
+  grows with the excess speed, kept until the foot lifts, and the footprint
+  loses that fraction of its friction); repeated fast sweeps loosen the bed
+  for every foot (emulator.body.BED_TIME_S); load adds slip too. A foot below
   the undisturbed surface ploughs: drag ∝ depth · speed when it moves forward
   or up (lift work, bulldozing).
 - rough: gravel, random stone heights (seeded) on a 5 cm grid; stones settle
   a little under load (stiff plastic bearing); a foot meets the rounded corner
   or the face of a higher neighbouring stone, so a foot that moves forward
-  while still low catches on it; stones roll under a fast-pushing foot
-  (slip above a stroke-speed threshold).
+  while still low catches on it (no slip model: the rough group is not
+  calibrated, benchmarks/RESULTS-emulator-energy.md).
 - vegetated: rigid, and stems drag on feet below their height.
 """
 
@@ -48,9 +51,10 @@ class GroundModel:
     friction: float
     #: Rough ground: cell heights are uniform in [0, block_height_m].
     block_height_m: float = 0.0
-    #: Slip fraction of the stroke speed v (m/s) while a loaded foot pushes:
-    #: slip_per_speed · max(0, v − slip_onset) + slip_per_load · (load / body
-    #: weight), at most slip_max.
+    #: Slip fraction of the stroke while a loaded foot pushes: the footprint's
+    #: loosening, slip_per_speed · max(0, v − slip_onset) at the highest sweep
+    #: speed v (m/s, low-passed) of this stance (or the bed's), plus
+    #: slip_per_load · (load / body weight), at most slip_max.
     slip_per_speed_s_m: float = 0.0
     slip_onset_m_s: float = 0.0
     slip_per_load: float = 0.0

@@ -226,7 +226,7 @@ def test_tripod_walks_forward_on_stiff_ground():
     states = walk("stiff", 0.19, 12.0)
     start, end = states[len(states) // 3], states[-1]
     speed = (end.x_m - start.x_m) / (end.t_s - start.t_s)
-    assert 0.08 < speed < 0.35  # the model walks at about 0.26 m/s (real AMOS II: 0.1-0.2)
+    assert 0.08 < speed < 0.35  # the model walks at about 0.18 m/s (real AMOS II: 0.1-0.2)
     assert end.speed_m_s > 0.05
     assert abs(end.pitch_deg) < 10.0
     contacts = np.array([s.foot_on_ground for s in states])
