@@ -36,6 +36,14 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers",
+        "realtime: wall-clock loop timing checks; they need a host that gives the loop real-time "
+        "scheduling (deselect with -m 'not realtime' on a shared, loaded machine)",
+    )
+
+
 @pytest.fixture
 def hil_port(request: pytest.FixtureRequest) -> str | None:
     """The real robot's port given with --hil-port, or None for the emulator."""

@@ -30,6 +30,7 @@ def test_fault_ends_in_the_documented_outcome(hil_run, name: str) -> None:
     assert result.capture.is_file() and result.diagram.is_file()
 
 
+@pytest.mark.realtime
 def test_realtime_loop_keeps_its_period_and_jitter(hil_run) -> None:
     result = hil_run(SCENARIOS / "realtime-floor.toml")
     _check(result)
@@ -38,6 +39,7 @@ def test_realtime_loop_keeps_its_period_and_jitter(hil_run) -> None:
     assert {c.name for c in result.evaluation.checks} >= {"loop period", "loop jitter"}
 
 
+@pytest.mark.realtime
 def test_a_loop_bound_the_run_cannot_meet_fails_with_the_reason(hil_run) -> None:
     scenario = load_scenario(SCENARIOS / "realtime-floor.toml")
     strict = dataclasses.replace(
