@@ -63,3 +63,9 @@ def test_a_failing_bench_test_prints_its_capture_path(pytester: pytest.Pytester,
     assert capture.is_file() and capture.is_relative_to(runs)
     assert "FAIL exit: expected link-lost, got ok" in out  # the reason, in the report section
     assert (capture.parent / "gait.png").is_file()
+
+
+def test_the_plugin_registers_the_realtime_marker(pytester: pytest.Pytester) -> None:
+    pytester.makepyfile("import pytest\n\n@pytest.mark.realtime\ndef test_t():\n    pass\n")
+    pytester.runpytest("--strict-markers").assert_outcomes(passed=1)
+    assert "realtime:" in pytester.runpytest("--markers").stdout.str()
