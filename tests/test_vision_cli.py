@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import cv2
+import numpy as np
 import pytest
 import skimage.data
 
@@ -52,3 +53,16 @@ def test_errors_are_one_line_and_non_zero(folder, tmp_path, capsys):
     assert err.startswith("amos: error:") and err.count("\n") == 1 and "Traceback" not in err
     assert main(["vision", "train", str(tmp_path / "nowhere"), "--out", str(bogus)]) == 1
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_train_with_pyramid_and_dense_sift(folder, tmp_path, capsys):
+    model = tmp_path / "pyramid.npz"
+    assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10", "--vocabulary-size", "12",
+                 "--pyramid-levels", "1", "--dense-step", "16", "--json"]) == 0
+    capsys.readouterr()
+    with np.load(model, allow_pickle=False) as archive:
+        params = json.loads(str(archive["metadata"][()]))["params"]
+        assert archive["support_vectors"].shape[1] == 12 * 5
+    assert params["pyramid_levels"] == 1 and params["dense_step"] == 16
+    assert main(["vision", "train", str(folder), "--out", str(model), "--pyramid-levels", "9"]) == 1
+    assert "pyramid_levels" in capsys.readouterr().err

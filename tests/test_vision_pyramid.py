@@ -41,7 +41,7 @@ def _quadrants(n: int, seed: int) -> tuple[list[np.ndarray], list[str]]:
 
 
 @pytest.fixture(scope="module")
-def halves():
+def quadrants():
     return _quadrants(40, seed=1), _quadrants(40, seed=2)
 
 
@@ -49,19 +49,19 @@ SMALL = {"vocabulary_size": 16, "blur_augment": 0}
 
 
 @pytest.fixture(scope="module")
-def pyramid_model(halves):
-    (images, labels), _ = halves
+def pyramid_model(quadrants):
+    (images, labels), _ = quadrants
     return TerrainClassifier(pyramid_levels=1, **SMALL).fit(images, labels)
 
 
 @pytest.fixture(scope="module")
-def dense_model(halves):
-    (images, labels), _ = halves
+def dense_model(quadrants):
+    (images, labels), _ = quadrants
     return TerrainClassifier(pyramid_levels=1, dense_step=12, **SMALL).fit(images[:16], labels[:16])
 
 
-def test_pyramid_tells_swapped_halves_apart_and_a_plain_histogram_cannot(halves, pyramid_model):
-    (images, labels), (test_images, test_labels) = halves
+def test_pyramid_tells_swapped_halves_apart_and_a_plain_histogram_cannot(quadrants, pyramid_model):
+    (images, labels), (test_images, test_labels) = quadrants
     plain = TerrainClassifier(pyramid_levels=0, **SMALL).fit(images, labels)
     assert np.mean(pyramid_model.predict(test_images) == np.array(test_labels)) >= 0.9
     assert np.mean(plain.predict(test_images) == np.array(test_labels)) <= 0.75
@@ -103,8 +103,8 @@ def test_bad_pyramid_or_dense_settings_are_vision_errors(params):
         build_pipeline(**params)
 
 
-def test_pyramid_model_round_trip(dense_model, halves, tmp_path):
-    _, (test_images, _) = halves
+def test_pyramid_model_round_trip(dense_model, quadrants, tmp_path):
+    _, (test_images, _) = quadrants
     path = tmp_path / "pyramid.npz"
     dense_model.save(path)
     loaded = load_model(path)
@@ -150,8 +150,8 @@ def test_unsigned_pyramid_edit_is_refused(pyramid_model, tmp_path):
         load_model(path)
 
 
-def test_format_versions(halves, tmp_path):
-    (images, labels), (test_images, _) = halves
+def test_format_versions(quadrants, tmp_path):
+    (images, labels), (test_images, _) = quadrants
     plain = TerrainClassifier(vocabulary_size=16, blur_augment=0).fit(images[:16], labels[:16])
     path = tmp_path / "plain.npz"
     plain.save(path)

@@ -19,7 +19,13 @@ def register(subparsers) -> None:
     train.add_argument("--train-per-class", type=int, default=None, metavar="N", help="training images per class (default: all outside the held-out block)")
     train.add_argument("--vocabulary-size", type=int, default=None, metavar="K")
     train.add_argument("--kernel", choices=("chi2", "rbf"), default=None)
-    train.add_argument("--paper", action="store_true", help="the paper's configuration (keypoint SIFT, RBF kernel, full frames)")
+    preset = train.add_mutually_exclusive_group()
+    preset.add_argument("--paper", action="store_true", help="the paper's configuration (keypoint SIFT, RBF kernel, full frames)")
+    preset.add_argument(
+        "--objects", action="store_true", help="the object-photo configuration (dense SIFT, 1000 words, spatial pyramid, no blur augmentation)"
+    )
+    train.add_argument("--pyramid-levels", type=int, default=None, metavar="L", help="spatial pyramid 1x1 + 2x2 + ... up to 2^L x 2^L cells (0: off)")
+    train.add_argument("--dense-step", type=int, default=None, metavar="PX", help="dense SIFT on a grid every PX pixels instead of keypoints")
     train.add_argument("--seed", type=int, default=0, help="chooses the held-out block and seeds k-means")
     train.add_argument("--json", action="store_true", help="print the training report as JSON")
     train.set_defaults(func=_train)
@@ -45,15 +51,14 @@ def register(subparsers) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from amos.vision.classifier import PAPER_CONFIG
+    from amos.vision.classifier import OBJECTS_CONFIG, PAPER_CONFIG
     from amos.vision.training import train_classifier
 
-    params = dict(PAPER_CONFIG) if args.paper else {}
+    params = dict(PAPER_CONFIG) if args.paper else dict(OBJECTS_CONFIG) if args.objects else {}
     params.pop("features", None)
-    if args.vocabulary_size is not None:
-        params["vocabulary_size"] = args.vocabulary_size
-    if args.kernel is not None:
-        params["kernel"] = args.kernel
+    for name in ("vocabulary_size", "kernel", "pyramid_levels", "dense_step"):
+        if getattr(args, name) is not None:
+            params[name] = getattr(args, name)
     model, report = train_classifier(
         args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=True, **params
     )
