@@ -20,7 +20,13 @@ def _check(result) -> None:
 
 @pytest.mark.parametrize("name", ["fig12a", "fig12b", "misclassification"])
 def test_course(hil_run, name: str) -> None:
-    _check(hil_run(SCENARIOS / f"{name}.toml"))
+    result = hil_run(SCENARIOS / f"{name}.toml")
+    _check(result)
+    if name == "misclassification":  # not vacuous: the stack did classify the patch, and held the gait
+        from amos.capture import read_capture
+
+        groups = [m.message["group"] for m in read_capture(result.capture).topic("/vision/classification")]
+        assert "rough" in groups
 
 
 @pytest.mark.parametrize("name", FAULTS)
