@@ -384,6 +384,23 @@ def observation_from(capture: Any, truth: list[dict[str, Any]], summary: dict[st
     return Observation(foot=foot, current_A=current, decisions=decisions, summary=summary, x_m=x)
 
 
+def truth_offset_ns(stack_capture: Any, truth: list[dict[str, Any]]) -> int:
+    """What to add to the truth's times (emulator seconds since its start) to put them on the stack's clock.
+
+    Lockstep: 0 (both count control periods from 0). Real time: the stack logs
+    wall-clock times; the truth row that first shows frame k + 1 belongs to
+    stack step k, and the median difference of their times is the offset.
+    """
+    steps = {int(m.message["step"]): m.log_time_ns for m in stack_capture.topic("/control/neurons")}
+    if not steps or not truth or steps.get(0, 0) < 10**15:  # lockstep log times start at 0
+        return 0
+    first: dict[int, float] = {}
+    for t in truth:
+        first.setdefault(int(t.get("frames", -1)), float(t["t_s"]))
+    diffs = [steps[k] - first[k + 1] * 1e9 for k in steps if k + 1 in first]
+    return int(np.median(diffs)) if diffs else 0
+
+
 def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], checks: dict[str, Any],
                   metadata: dict[str, str]) -> Path:
     """Write the stack's messages, the truth and the checks into one MCAP file."""
@@ -406,7 +423,8 @@ def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], ch
                       "description": "the bench's checks of this run", "additionalProperties": True})
         # Truth interleaved by log time, so a cut-off capture still has the truth of the steps it keeps.
         items = [(m.log_time_ns, m.topic, m.message) for m in stack_capture.messages]
-        items += [(int(round(float(t["t_s"]) * 1e9)), _TOPIC_TRUTH, t) for t in truth]
+        offset = truth_offset_ns(stack_capture, truth)
+        items += [(int(round(float(t["t_s"]) * 1e9)) + offset, _TOPIC_TRUTH, t) for t in truth]
         for t_ns, topic, message in sorted(items, key=lambda item: item[0]):
             rec.write(topic, message, t_ns)
         rec.write(_TOPIC_ASSERT, checks, last_ns)
