@@ -43,6 +43,12 @@ def test_realtime_loop_keeps_its_period_and_jitter(hil_run) -> None:
     loop = result.evaluation.loop
     assert loop["period_ms"] is not None and loop["jitter_p99_ms"] is not None
     assert {c.name for c in result.evaluation.checks} >= {"loop period", "loop jitter"}
+    from amos.capture import read_capture
+
+    capture = read_capture(result.capture)  # the truth is on the stack's wall clock, not at 1970
+    steps = capture.topic("/control/neurons")
+    truth = capture.topic("/emulator/truth")
+    assert abs(truth[-1].log_time_ns - steps[-1].log_time_ns) < 5e9
 
 
 @pytest.mark.realtime
