@@ -39,8 +39,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         "markers",
-        "realtime: wall-clock loop timing checks; they need a host that gives the loop real-time "
-        "scheduling (deselect with -m 'not realtime' on a shared, loaded machine)",
+        "realtime: wall-clock loop timing targets (p99 jitter); they need a host that gives the "
+        "loop real-time scheduling, so the default suite leaves them out: run them on the bench "
+        "rig with -m realtime",
     )
 
 
