@@ -14,11 +14,12 @@ from amos.vision.errors import VisionError
 BLANK_STD = 2.0
 
 
-def as_uint8(image: np.ndarray) -> np.ndarray:
+def as_uint8(image: np.ndarray, min_side: int = 8) -> np.ndarray:
     """Validate a frame and return it as uint8, shape (H, W) or (H, W, 3) BGR.
 
     Accepts grey (H, W) or (H, W, 1), BGR (H, W, 3) and BGRA (H, W, 4) in
-    uint8, uint16 (scaled by 1/257) or float (0..1).
+    uint8, uint16 (scaled by 1/257) or float (0..1), at least ``min_side``
+    pixels each way.
     """
     if not isinstance(image, np.ndarray):
         raise VisionError(f"a frame must be a numpy array, got {type(image).__name__}")
@@ -26,8 +27,10 @@ def as_uint8(image: np.ndarray) -> np.ndarray:
         image = image[:, :, 0]
     if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (3, 4)):
         raise VisionError(f"a frame must be (H, W), (H, W, 3) or (H, W, 4), got {image.shape}")
-    if image.shape[0] < 8 or image.shape[1] < 8:
-        raise VisionError(f"a frame must be at least 8x8 pixels, got {image.shape[1]}x{image.shape[0]}")
+    if image.shape[0] < min_side or image.shape[1] < min_side:
+        raise VisionError(
+            f"a frame must be at least {min_side}x{min_side} pixels, got {image.shape[1]}x{image.shape[0]}"
+        )
     if image.dtype == np.uint16:
         image = (image // 257).astype(np.uint8)
     elif image.dtype.kind == "f":

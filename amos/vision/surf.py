@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from amos.vision.errors import VisionError
+from amos.vision.images import as_uint8, to_gray
 
 #: Keypoint columns: x, y (pixels, pixel centres at integers), scale (sigma), orientation (radians), response.
 KEYPOINT_COLUMNS = ("x", "y", "scale", "orientation", "response")
@@ -66,31 +67,18 @@ def filter_size(octave: int, layer: int) -> int:
 def to_gray_uint8(image: np.ndarray) -> np.ndarray:
     """Validate a frame and return it as contiguous grey uint8 (H, W).
 
-    Accepts (H, W), (H, W, 1), BGR (H, W, 3) or BGRA (H, W, 4), in uint8,
-    uint16 (scaled by 1/257) or float with values in [0, 1].
+    The layouts and dtypes of :func:`amos.vision.images.as_uint8`, any size
+    from 1x1; a float image must hold intensities in [0, 1] (the Hessian
+    threshold is in 0..255 units, so a 0..255 float frame is refused, not clipped).
     """
-    if not isinstance(image, np.ndarray):
-        raise SurfError(f"an image must be a numpy array, got {type(image).__name__}")
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (3, 4)):
-        raise SurfError(f"an image must be (H, W), (H, W, 1), (H, W, 3) or (H, W, 4), got shape {image.shape}")
-    if image.shape[0] == 0 or image.shape[1] == 0:
-        raise SurfError(f"the image is empty (shape {image.shape})")
-    if image.dtype == np.uint16:
-        image = (image // 257).astype(np.uint8)
-    elif image.dtype.kind == "f":
-        if not np.isfinite(image).all():
-            raise SurfError("a float image contains NaN or infinity")
+    if isinstance(image, np.ndarray) and image.dtype.kind == "f" and image.size and np.isfinite(image).all():
         low, high = float(image.min()), float(image.max())
         if low < -1e-3 or high > 1.0 + 1e-3:
             raise SurfError(f"float images must hold intensities in [0, 1], got {low:g}..{high:g}; divide by 255 first")
-        image = np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
-    elif image.dtype != np.uint8:
-        raise SurfError(f"an image must be uint8, uint16 or float, got {image.dtype}")
-    if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
-    return np.ascontiguousarray(image)
+    try:
+        return to_gray(as_uint8(image, min_side=1))
+    except VisionError as exc:
+        raise SurfError(str(exc)) from exc
 
 
 def _integral(gray: np.ndarray) -> np.ndarray:
