@@ -9,8 +9,10 @@ feet FOOT_Y_M left and right of the long axis (negative loads dropped). It
 reports the fewest feet down, the fraction of steps with only three, the
 fraction in which one foot carries at least 45 % of the weight (the lone middle
 leg of a tripod: about 22 N, which the CTr servo holds at about 0.12 m, close
-to its 2.9 N·m stall torque) and the stance feet's mean stroke speed (the
-body's speed if it moved at the mean of their strokes).
+to its 2.9 N·m stall torque) and the stance feet's mean and median stroke
+speeds: the body's speed if it moved at the mean of their strokes (legs
+compliant along the stroke) or at their median (stiff legs, equal loads:
+as many feet slip forward as backward).
 
     .venv/bin/python benchmarks/emulator_tripod_support.py [--c 0.15,0.16,...]
 """
@@ -54,7 +56,7 @@ def support(c: float, cycles: int = 8) -> dict:
     x, z = feet[:, :, 0], feet[:, :, 1]
     down = z - z.min(axis=0) < DOWN_M
     stroke = -np.diff(x, axis=0) / CONTROL_PERIOD_S
-    counts, lone, speeds = [], [], []
+    counts, lone, speeds, medians = [], [], [], []
     for i in range(first, last):
         d = down[i]
         counts.append(int(d.sum()))
@@ -62,11 +64,13 @@ def support(c: float, cycles: int = 8) -> dict:
         both = d & down[i + 1]
         if both.any():
             speeds.append(float(stroke[i][both].mean()))
+            medians.append(float(np.median(stroke[i][both])))
     counts = np.array(counts)
     return {
         "c": c, "period_steps": round((last - first) / (len(starts) - 1), 2),
         "fewest_feet_down": int(counts.min()), "three_feet_fraction": round(float(np.mean(counts <= 3)), 3),
         "lone_leg_fraction": round(float(np.mean(lone)), 3), "mean_stroke_speed_m_s": round(float(np.mean(speeds)), 4),
+        "median_stroke_speed_m_s": round(float(np.mean(medians)), 4),
     }
 
 
@@ -75,12 +79,12 @@ def main() -> int:
     parser.add_argument("--c", default="0.04,0.06,0.10,0.14,0.15,0.16,0.17,0.18,0.19,0.20")
     args = parser.parse_args()
     print("| c | period (steps) | fewest feet down | steps on 3 feet | steps with one foot ≥ 45 % of the weight "
-          "| mean stroke speed (m/s) |")
-    print("|---|---|---|---|---|---|")
+          "| mean stroke speed (m/s) | median stroke speed (m/s) |")
+    print("|---|---|---|---|---|---|---|")
     for c in parse_c_range(args.c):
         r = support(c)
         print(f"| {c:.2f} | {r['period_steps']} | {r['fewest_feet_down']} | {r['three_feet_fraction']:.0%} "
-              f"| {r['lone_leg_fraction']:.0%} | {r['mean_stroke_speed_m_s']:.3f} |")
+              f"| {r['lone_leg_fraction']:.0%} | {r['mean_stroke_speed_m_s']:.3f} | {r['median_stroke_speed_m_s']:.3f} |")
     return 0
 
 

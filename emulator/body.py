@@ -4,8 +4,10 @@ The torso is one rigid pymunk body (its belly collides with the ground). The
 legs are massless: each foot sits where its three servo angles put it
 (forward kinematics of TC swing, CTr lift, FTi extension, projected onto the
 sagittal plane; the tibia hangs about vertically in stance, so FTi changes
-reach sideways, out of the plane, and hardly the foot's height). Feet touch
-the ground through an explicit contact model, evaluated every substep:
+reach sideways, out of the plane, and hardly the foot's height). Every
+substep pymunk finds where each round foot touches the ground's segments
+(emulator.terrain.Ground.surface_under), and an explicit contact model gives
+the forces there:
 
 - normal: a stiff foot pad (FOOT_STIFFNESS_N_M, a few mm under the robot's
   weight) with damping, so a foot is loaded while it is pressed down and
@@ -41,7 +43,7 @@ from emulator.course import Course
 from emulator.errors import EmulatorError
 from emulator.joints import LEG_NAMES, MOTOR_NAMES, leg_motor_indices
 from emulator.servo import Servos, ServoSpec
-from emulator.terrain import MODEL_PARAMS, Ground
+from emulator.terrain import MODEL_PARAMS, ROBOT_FILTER, Ground
 
 #: Control period of the board (s): one lockstep step.
 CONTROL_PERIOD_S = 0.0372
@@ -177,7 +179,7 @@ class Robot:
         self._ground.ensure(-1.0, 2.0)
 
         feet, _ = leg_kinematics(self._servos.angle_deg)
-        heights, _ = self._ground.lookup(feet[:, 0])
+        heights = self._ground.surface_under(feet[:, 0], np.zeros(6), FOOT_RADIUS_M)
         stand_z = float(np.max(heights - feet[:, 1])) + FOOT_RADIUS_M + 0.001
         moment = pymunk.moment_for_box(TOTAL_MASS_KG, (TORSO_LENGTH_M, TORSO_HEIGHT_M)) \
             + 6 * LEG_MASS_KG * float(np.mean(HIP_X_M ** 2) + 0.15 ** 2)
@@ -185,6 +187,7 @@ class Robot:
         torso.position = (0.0, stand_z)
         belly = pymunk.Poly.create_box(torso, (TORSO_LENGTH_M, TORSO_HEIGHT_M))
         belly.friction = 0.5
+        belly.filter = ROBOT_FILTER
         self._space.add(torso, belly)
         self._torso = torso
         self._x0 = torso.position.x
@@ -279,7 +282,8 @@ class Robot:
     def _foot_forces(self, dt: float, px: np.ndarray, pz: np.ndarray, vx: np.ndarray, vz: np.ndarray,
                      stroke_x: np.ndarray, push: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ground forces on the feet (world frame) and each foot's normal load: three float64 (6,)."""
-        height, model = self._ground.lookup(px)
+        height = self._ground.surface_under(px, pz, FOOT_RADIUS_M)
+        model = self._ground.model_index(px)
         bottom = pz - FOOT_RADIUS_M
         sink = self._sink
         # Lifted clear of the soil: the next touch-down makes a new footprint.

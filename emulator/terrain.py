@@ -3,9 +3,10 @@
 The ground is a height field of CELL_M wide cells along x (forward), built in
 1 m chunks as the robot walks; each cell has a height and the GroundModel of
 its terrain group, and the ground runs straight between the cells' centres.
-The feet touch it through the contact model of emulator.body, which reads it
-with `Ground.lookup`; the torso's belly touches pymunk segments along the
-same line.
+The line is a chain of pymunk segments. pymunk finds where each round foot
+touches it (`Ground.surface_under`: the foot's circle cast straight down onto
+the segments), and the torso's belly collides with the same segments; the
+forces at a foot's contact come from the contact model of emulator.body.
 
 What a foot feels, per group (the parameters are GroundModel fields):
 
@@ -37,8 +38,14 @@ import pymunk
 
 from emulator.course import Course
 
-#: Collision type of ground shapes (the belly touches them).
-GROUND_TYPE = 2
+#: Radius of the ground's segments: the surface is this far above the cells' line.
+SEGMENT_RADIUS_M = 0.002
+#: A foot is cast onto the ground from this far above its centre to this far below.
+CAST_M = 0.25
+_GROUND = pymunk.ShapeFilter(categories=0b1)
+_ONLY_GROUND = pymunk.ShapeFilter(mask=0b1)
+#: Filter for the robot's own shapes, so that casting a foot onto the ground never hits them.
+ROBOT_FILTER = pymunk.ShapeFilter(categories=0b10)
 #: Width of the ground's cells (stones on rough ground).
 CELL_M = 0.05
 _CELLS_PER_CHUNK = 20  # 1 m chunks
@@ -109,7 +116,6 @@ class Ground:
         self._chunks: set[int] = set()
         self._heights: dict[int, np.ndarray] = {}
         self._first_cell = 0
-        self._cell_h = np.zeros(0)
         self._cell_model = np.zeros(0, dtype=np.intp)
 
     def model_at(self, x_m: float) -> GroundModel:
@@ -127,19 +133,27 @@ class Ground:
             self._heights[chunk] = np.array([u * self.model_at(x).block_height_m for u, x in zip(unit, xs)])
         return self._heights[chunk]
 
-    def lookup(self, x_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ground under x_m (N,) float64 (inside the built range).
+    def surface_under(self, x_m: np.ndarray, z_m: np.ndarray, radius_m: float) -> np.ndarray:
+        """Ground height (N,) float64 m under round feet of radius_m centred at x_m, z_m (N,).
 
-        Returns height (N,) float64 m, linear between the cells' centres (the
-        stones' tops, with no faces for a foot to push on: loose stones roll
-        away), and model index (N,) int into MODEL_ORDER.
+        pymunk casts each foot's circle straight down onto the ground's
+        segments (inside the built range; −inf where the ground is more than
+        CAST_M below the foot's centre); the height is where the circle's
+        bottom first touches the cells' line, so a foot between two stones
+        rests on the higher one's top. The line runs straight between the
+        cells' centres (the stones' tops, with no faces for a foot to push on:
+        loose stones roll away).
         """
-        u = np.asarray(x_m) / CELL_M - 0.5 - self._first_cell
-        i = np.minimum(np.maximum(u.astype(np.intp), 0), len(self._cell_h) - 2)  # truncation is floor here: u > -1
-        f = np.minimum(np.maximum(u - i, 0.0), 1.0)
-        height = self._cell_h[i] + f * (self._cell_h[i + 1] - self._cell_h[i])
-        model = self._cell_model[np.minimum(np.maximum((u + 0.5).astype(np.intp), 0), len(self._cell_h) - 1)]
-        return height, model
+        heights = np.empty(len(x_m))
+        for i, (x, z) in enumerate(zip(x_m.tolist(), z_m.tolist())):
+            hit = self._space.segment_query_first((x, z + CAST_M), (x, z - CAST_M), radius_m, _ONLY_GROUND)
+            heights[i] = -math.inf if hit is None else z + CAST_M * (1.0 - 2.0 * hit.alpha) - radius_m - SEGMENT_RADIUS_M
+        return heights
+
+    def model_index(self, x_m: np.ndarray) -> np.ndarray:
+        """Index (N,) int into MODEL_ORDER of the ground model of the cells at x_m (N,) float64 m."""
+        u = np.asarray(x_m) / CELL_M - self._first_cell
+        return self._cell_model[np.minimum(np.maximum(u.astype(np.intp), 0), len(self._cell_model) - 1)]
 
     def ensure(self, x_min: float, x_max: float) -> None:
         """Build every chunk overlapping [x_min, x_max]."""
@@ -150,12 +164,11 @@ class Ground:
         if new:
             lo, hi = min(self._chunks), max(self._chunks)
             self._first_cell = lo * _CELLS_PER_CHUNK
-            self._cell_h = np.concatenate([self._cell_heights(c) for c in range(lo, hi + 1)])
-            xs = (np.arange(len(self._cell_h)) + self._first_cell + 0.5) * CELL_M
+            xs = (np.arange((hi - lo + 1) * _CELLS_PER_CHUNK) + self._first_cell + 0.5) * CELL_M
             self._cell_model = np.array([self._model_index(x) for x in xs], dtype=np.intp)
 
     def _build(self, chunk: int) -> None:
-        """The chunk's ground line for the belly: pymunk segments through the cells' centres."""
+        """The chunk's ground line: pymunk segments through the cells' centres."""
         heights = self._cell_heights(chunk)
         x0 = (chunk * _CELLS_PER_CHUNK - 0.5) * CELL_M  # the previous chunk's last centre
         points = [(x0, float(self._cell_heights(chunk - 1)[-1]))]
@@ -166,9 +179,9 @@ class Ground:
         for here, after in zip(points[1:], points[2:] + [None]):
             if after is not None and after[1] == here[1] == start[1]:
                 continue  # flat: one segment for the whole run
-            shapes.append(pymunk.Segment(body, start, here, 0.002))
+            shapes.append(pymunk.Segment(body, start, here, SEGMENT_RADIUS_M))
             start = here
         for shape in shapes:
-            shape.collision_type = GROUND_TYPE
+            shape.filter = _GROUND
             shape.friction = 0.5
         self._space.add(*shapes)

@@ -194,10 +194,10 @@ def test_any_pose_keeps_the_current_encodable(fractions, group):
 def test_rough_ground_is_uneven_and_seeded():
     import pymunk
 
-    def ground_heights(course, seed, xs):
+    def ground_heights(course, seed, xs, foot_radius=0.0):
         ground = Ground(pymunk.Space(), course, seed)
         ground.ensure(min(xs) - 0.1, max(xs) + 0.1)
-        return [float(h) for h in ground.lookup(np.asarray(xs))[0]]
+        return [float(h) for h in ground.surface_under(np.asarray(xs), np.full(len(xs), 0.05), foot_radius)]
 
     course = Course.uniform("rough")
     heights = [h for seed in (0, 1) for h in ground_heights(course, seed, [0.02, 0.07, 0.12])]
@@ -205,7 +205,12 @@ def test_rough_ground_is_uneven_and_seeded():
     assert heights[:3] == again
     assert heights[:3] != heights[3:]
     assert max(heights) > 0.005
-    assert set(ground_heights(Course.uniform("stiff"), 0, list(np.linspace(-2, 5, 50)))) == {0.0}
+    assert max(abs(h) for h in ground_heights(Course.uniform("stiff"), 0, list(np.linspace(-2, 5, 50)))) < 1e-12
+    # A round foot rests on the stones' tops: never below the line under its centre, above it in the dips.
+    xs = list(np.linspace(0.0, 1.0, 101))
+    line, foot = ground_heights(course, 0, xs), ground_heights(course, 0, xs, foot_radius=0.012)
+    assert all(f >= h - 1e-12 for f, h in zip(foot, line))
+    assert max(f - h for f, h in zip(foot, line)) > 2e-5
 
 
 # -- walking with the production controller's commands ----------------------
