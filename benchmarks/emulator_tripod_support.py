@@ -63,8 +63,9 @@ def support(c: float, cycles: int = 8) -> dict:
         lone.append(d.sum() >= 3 and shares(x[i][d], FOOT_Y_M[d]).max() >= LONE_SHARE)
         both = d & down[i + 1]
         if both.any():
-            speeds.append(float(stroke[i][both].mean()))
-            medians.append(float(np.median(stroke[i][both])))
+            stance = stroke[i][both]
+            speeds.append(float(stance.mean()))
+            medians.append(float(np.median(stance)))
     counts = np.array(counts)
     return {
         "c": c, "period_steps": round((last - first) / (len(starts) - 1), 2),
