@@ -29,6 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TERRAIN = ROOT.parent / "shared" / "data" / "terrain"
 SIZE = (640, 360)
 SWEEP = (5.0, 10.0, 15.0, 20.0, 40.0, 80.0, 160.0)
+#: Keypoint counts like OpenCV SIFT's defaults on full 640x360 terrain frames (the classifier uses 2 on 320 px frames).
+SPEED_THRESHOLD = 15.0
 
 
 def load_frames(per_class: int) -> tuple[str, list[tuple[str, np.ndarray]]]:
@@ -94,8 +96,8 @@ def main() -> int:
     cv2.setNumThreads(1)
     source, frames = load_frames(args.per_class)
     sift = cv2.SIFT_create()
-    surf = Surf()
-    upright = Surf(upright=True)
+    surf = Surf(hessian_threshold=SPEED_THRESHOLD)
+    upright = Surf(hessian_threshold=SPEED_THRESHOLD, upright=True)
 
     def sift_method(frame):
         kps, desc = sift.detectAndCompute(frame, None)

@@ -81,12 +81,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from amos.control import CONTROL_PERIOD_S, CTR_DELAY_STEPS, LEG_NAMES
 from hil.errors import HilError
 
-#: Legs in the order of every foot array (amos.control.LEG_NAMES).
-LEG_NAMES: tuple[str, ...] = ("R0", "R1", "R2", "L0", "L1", "L2")
-#: CTr delay of each leg in steps (reference controller), LEG_NAMES order.
-CTR_DELAY_STEPS: tuple[int, ...] = (34, 17, 0, 82, 65, 48)
 #: The leg with delay 0: its lift-offs start the cycles.
 REFERENCE_LEG = "R2"
 GAITS: tuple[str, ...] = ("tripod", "tetrapod", "wave")
@@ -97,11 +94,6 @@ GAIT_BANDS: Mapping[str, tuple[float, float]] = {
     "tetrapod": (48.0, 67.0),
     "wave": (70.0, 110.0),
 }
-#: Tripod groups as the issue defines them (they follow from the delays).
-TRIPOD_GROUPS: tuple[frozenset[str], frozenset[str]] = (
-    frozenset({"R0", "R2", "L1"}),
-    frozenset({"R1", "L0", "L2"}),
-)
 _REF = LEG_NAMES.index(REFERENCE_LEG)
 
 
@@ -483,7 +475,7 @@ def plot_gait_diagram(
     contact: np.ndarray,
     path: str | Path,
     *,
-    period_s: float = 0.0372,
+    period_s: float = CONTROL_PERIOD_S,
     title: str = "",
     segments: Sequence[tuple[float, str]] = (),
     cycles: Sequence[Cycle] = (),

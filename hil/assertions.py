@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from amos.control import CONTROL_PERIOD_S
 from hil.analysis import (
     LEG_NAMES,
     UNKNOWN,
@@ -47,7 +48,6 @@ from hil.analysis import (
 from hil.scenario import Scenario
 
 SUPPLY_V = 5.0
-CONTROL_PERIOD_S = 0.0372
 
 
 @dataclass(frozen=True)

@@ -24,10 +24,10 @@ from typing import Callable
 
 import numpy as np
 
+from amos.control import CONTROL_PERIOD_S
 from hil.errors import HilError
 
 SUPPLY_V = 5.0
-CONTROL_PERIOD_S = 0.0372
 #: Steps skipped at the start of each walk: the delay lines fill (82 steps) and the body settles.
 SKIP_STEPS = 120
 #: Representative terrain class of each group (the emulator's choice).

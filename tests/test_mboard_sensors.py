@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amos.mboard import REPLY_LEN, ProtocolError, SensorReading, decode_reply, foot_contact_state
+from amos.mboard import REPLY_LEN, ProtocolError, SensorReading, decode_reply
 
 FIELDS = ("foot", "ir", "ultrasonic", "ldr", "inclinometer")
 
@@ -83,18 +83,6 @@ def test_any_channel_bytes_decode_into_documented_ranges(channels):
     assert -67.6 < reading.current_A < 67.1
     for field in FIELDS:
         assert getattr(reading, field).dtype == np.float64
-
-
-def test_foot_contact_state_contact_and_swing():
-    on_ground = np.array([1.0, 1.0, 0.5, 0.0, 0.04, 0.06])
-    o = foot_contact_state(on_ground, np.zeros(6))
-    # m = 1 − 2f > 0.9 only for f < 0.05: legs L0 (f=0) and L1 (f=0.04) swing
-    np.testing.assert_allclose(o, np.tanh([-5, -5, -5, 5, 5, -5]))
-    o2 = foot_contact_state(on_ground, o)
-    assert np.all(o2[[0, 1, 2, 5]] < -0.99) and np.all(o2[[3, 4]] > 0.99)
-    # the previous output feeds back: a swing leg just touching down is not yet −1
-    back = foot_contact_state(np.ones(6), np.ones(6))
-    np.testing.assert_allclose(back, np.tanh(-3.0))
 
 
 @settings(max_examples=300)

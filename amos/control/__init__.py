@@ -1,9 +1,10 @@
 """Neural locomotion controller of AMOS II: CPG, PCPG, PSN, VRN, pre-motor neurons, delays."""
 
-from amos.control.controller import Controller, ControlOutput, PreMotor, Walk
+from amos.control.controller import CTR_DELAY_STEPS, Controller, ControlOutput, PreMotor, Walk
 from amos.control.errors import ControlError
 from amos.control.joints import commands_to_degrees
 from amos.control.names import (
+    CONTROL_PERIOD_NS,
     CONTROL_PERIOD_S,
     LEG_NAMES,
     MOTOR_NAMES,
@@ -18,7 +19,9 @@ from amos.control.phases import (
 )
 
 __all__ = [
+    "CONTROL_PERIOD_NS",
     "CONTROL_PERIOD_S",
+    "CTR_DELAY_STEPS",
     "ControlError",
     "ControlOutput",
     "Controller",

@@ -42,12 +42,13 @@ TAU_L = 48
 
 # Per leg, in LEG_NAMES order (R0 R1 R2 L0 L1 L2): TC delay, CTr delay, FTi delay.
 _TC_DELAY = (2 * TAU, TAU, 0, TAU_L + 2 * TAU, TAU_L + TAU, TAU_L)
-_CTR_DELAY = (34, 17, 0, 82, 65, 48)
+#: CTr delay of each leg in steps (reference controller), LEG_NAMES order.
+CTR_DELAY_STEPS: tuple[int, ...] = (34, 17, 0, 82, 65, 48)
 _FTI_DELAY = (32, 15, 0, 80, 63, 48)
 #: Middle-leg FTi gain; front/hind gains are ∓1.5·(−I_side), see Controller.
 FTI_MIDDLE_GAIN = -1.2
 FTI_FRONT_HIND_GAIN = 1.5
-_RING = max(_CTR_DELAY + _TC_DELAY + _FTI_DELAY) + 2  # +1 for the CTr rule's previous value
+_RING = max(CTR_DELAY_STEPS + _TC_DELAY + _FTI_DELAY) + 2  # +1 for the CTr rule's previous value
 
 
 class Walk(enum.Enum):
@@ -233,7 +234,7 @@ class Controller:
             tl_line.get(_TC_DELAY[4]),
             tl_line.get(_TC_DELAY[5]),
         ]
-        for d in _CTR_DELAY:
+        for d in CTR_DELAY_STEPS:
             now = cr_line.get(d)
             premotor.append(-1.0 if now < cr_line.get(d + 1) else now)
         g_right = FTI_FRONT_HIND_GAIN * -i_right

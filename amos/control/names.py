@@ -15,6 +15,8 @@ MOTOR_NAMES: tuple[str, ...] = (
 LEG_NAMES: tuple[str, ...] = ("R0", "R1", "R2", "L0", "L1", "L2")
 #: One controller step, seconds (about 26.8 Hz).
 CONTROL_PERIOD_S: float = 0.0372
+#: The same step in nanoseconds, the lockstep log-time unit (exact, unlike float seconds).
+CONTROL_PERIOD_NS: int = 37_200_000
 
 
 def leg_motor_indices(leg: str) -> tuple[int, int, int]:

@@ -18,7 +18,7 @@ from amos.mboard.errors import (
 )
 from amos.mboard.link import LinkCounters, MBoardLink
 from amos.mboard.ports import MOTOR_NAMES, MOTOR_PORTS, N_PORTS, UNUSED_PORT_BYTE, MotorPort
-from amos.mboard.sensors import REPLY_LEN, SensorReading, decode_reply, foot_contact_state
+from amos.mboard.sensors import REPLY_LEN, SensorReading, decode_reply
 from amos.mboard.stream import DecoderCounters, ReplyDecoder
 
 __all__ = [
@@ -46,5 +46,4 @@ __all__ = [
     "decode_motor_frame",
     "decode_reply",
     "encode_motors",
-    "foot_contact_state",
 ]

@@ -83,19 +83,3 @@ def decode_reply(frame: bytes) -> SensorReading:
         inclinometer=v[17:19],
         current_A=(int(raw[_CURRENT_CH]) * 5.0 / 256.0 - 2.5) / 0.037,
     )
-
-
-#: Preprocessed foot signal above which a leg counts as in swing.
-FOOT_SWING_THRESHOLD = 0.9
-
-
-def foot_contact_state(foot: np.ndarray, previous: np.ndarray) -> np.ndarray:
-    """The controller's foot-contact preprocessing for one step.
-
-    foot: (6,) float64, scaled foot sensors (1 = on ground); previous: (6,)
-    float64, this function's previous output (zeros at start).
-    m = 1 − 2·foot, thresholded to +1 if m > 0.9 else −1, then
-    o = tanh(5·m + 2·previous). Returns (6,) float64: ≈ −1 contact, ≈ +1 swing.
-    """
-    m = np.where(1.0 - 2.0 * np.asarray(foot, dtype=np.float64) > FOOT_SWING_THRESHOLD, 1.0, -1.0)
-    return np.tanh(5.0 * m + 2.0 * np.asarray(previous, dtype=np.float64))

@@ -8,8 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from amos.control.names import CONTROL_PERIOD_NS
+
 #: Control period in nanoseconds (0.0372 s), the lockstep log-time unit.
-PERIOD_NS = 37_200_000
+PERIOD_NS = CONTROL_PERIOD_NS
 #: The last part of a wait is spun instead of slept: sleep wakes up late by up to ~1 ms.
 _SPIN_S = 0.0008
 

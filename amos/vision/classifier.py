@@ -26,10 +26,9 @@ from amos.vision.features import HueHistogram, SiftFeatures, SurfFeatures
 from amos.vision.groups import UNKNOWN, terrain_group
 from amos.vision.images import Blurred, as_uint8, is_blank
 from amos.vision.modelfile import read_model, write_model
-from amos.vision.svm import KERNELS, KernelSvm
-
-#: Feature sets: local descriptors (bag of words), the hue baseline, or both concatenated.
-FEATURES = ("sift", "surf", "hue", "sift+hue", "surf+hue")
+from amos.vision.options import DEFAULT_BLUR_AUGMENT, FEATURES, KERNELS
+from amos.vision.surf import DEFAULT_HESSIAN_THRESHOLD
+from amos.vision.svm import KernelSvm
 
 #: Deepest spatial pyramid level (level 3 is 8 x 8 cells: 85 histograms of the vocabulary).
 MAX_PYRAMID_LEVELS = 3
@@ -79,11 +78,11 @@ def build_pipeline(
     max_keypoints: int | None = None,
     contrast_threshold: float = 0.01,
     root_sift: bool = False,
-    hessian_threshold: float = 2.0,
+    hessian_threshold: float = DEFAULT_HESSIAN_THRESHOLD,
     power: float = 1.0,
     hue_bins: int = 32,
     colour_weight: float = 1.0,
-    blur_augment: int = 0,
+    blur_augment: int = DEFAULT_BLUR_AUGMENT,
     pyramid_levels: int = 0,
     dense_step: int | None = None,
     cv_threads: int = 1,
@@ -189,11 +188,11 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         max_keypoints: int | None = None,
         contrast_threshold: float = 0.01,
         root_sift: bool = False,
-        hessian_threshold: float = 2.0,
+        hessian_threshold: float = DEFAULT_HESSIAN_THRESHOLD,
         power: float = 1.0,
         hue_bins: int = 32,
         colour_weight: float = 1.0,
-        blur_augment: int = 15,
+        blur_augment: int = DEFAULT_BLUR_AUGMENT,
         pyramid_levels: int = 0,
         dense_step: int | None = None,
         cv_threads: int = 1,

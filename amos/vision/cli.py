@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-FEATURE_CHOICES = ("sift", "surf", "hue", "sift+hue", "surf+hue")
+from amos.vision.options import FEATURES, KERNELS
 
 
 def register(subparsers) -> None:
@@ -14,11 +14,11 @@ def register(subparsers) -> None:
 
     train = sub.add_parser("train", help="train a model on DATA_DIR/<class>/<image>")
     train.add_argument("data_dir", metavar="DATA_DIR")
-    train.add_argument("--features", choices=FEATURE_CHOICES, default="sift")
+    train.add_argument("--features", choices=FEATURES, default="sift")
     train.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
     train.add_argument("--train-per-class", type=int, default=None, metavar="N", help="training images per class (default: all outside the held-out block)")
     train.add_argument("--vocabulary-size", type=int, default=None, metavar="K")
-    train.add_argument("--kernel", choices=("chi2", "rbf"), default=None)
+    train.add_argument("--kernel", choices=KERNELS, default=None)
     preset = train.add_mutually_exclusive_group()
     preset.add_argument("--paper", action="store_true", help="the paper's configuration (keypoint SIFT, RBF kernel, full frames)")
     preset.add_argument(

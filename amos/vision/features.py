@@ -16,8 +16,8 @@ import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 from tqdm.auto import tqdm
 
-from amos.vision.errors import VisionError
 from amos.vision.images import load_frame, shrink, to_gray
+from amos.vision.surf import DEFAULT_HESSIAN_THRESHOLD, Surf
 
 
 class _Extractor(TransformerMixin, BaseEstimator):
@@ -117,7 +117,7 @@ class SurfFeatures(_Extractor):
         self,
         max_side: int | None = 320,
         max_keypoints: int | None = None,
-        hessian_threshold: float = 2.0,
+        hessian_threshold: float = DEFAULT_HESSIAN_THRESHOLD,
         upright: bool = False,
         positions: bool = False,
         cv_threads: int = 1,
@@ -132,10 +132,6 @@ class SurfFeatures(_Extractor):
         self.progress = progress
 
     def extract(self, frame: np.ndarray) -> np.ndarray:
-        try:
-            from amos.vision.surf import Surf
-        except ImportError as exc:
-            raise VisionError(f"SURF features are not available: {exc}") from exc
         surf = Surf(hessian_threshold=self.hessian_threshold, upright=self.upright, max_keypoints=self.max_keypoints)
         gray = to_gray(shrink(frame, self.max_side))
         keypoints, desc = surf.detect_and_compute(gray)

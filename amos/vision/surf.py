@@ -39,9 +39,10 @@ from amos.vision.images import as_uint8, to_gray
 #: Keypoint columns: x, y (pixels, pixel centres at integers), scale (sigma), orientation (radians), response.
 KEYPOINT_COLUMNS = ("x", "y", "scale", "orientation", "response")
 DESCRIPTOR_SIZE = 64
-#: Gives keypoint counts like OpenCV SIFT's defaults on the robot's 640x360 terrain frames
-#: (median 280 against SIFT's 239 over 42 frames; see benchmarks/RESULTS-surf.md).
-DEFAULT_HESSIAN_THRESHOLD = 15.0
+#: The classifier's threshold: its frames are shrunk to 320 px and terrain is low-contrast,
+#: so weak blobs carry the texture (benchmarks/RESULTS-vision.md). On full 640x360 frames
+#: 15 gives keypoint counts like OpenCV SIFT's defaults (benchmarks/RESULTS-surf.md).
+DEFAULT_HESSIAN_THRESHOLD = 2.0
 
 _SIGMA_PER_SIZE = 1.2 / 9.0  # a 9x9 box filter approximates a Gaussian second derivative with sigma 1.2
 _DXY_WEIGHT = 0.81  # (0.9)^2, the paper's relative weight that balances the box-filter determinant
@@ -108,7 +109,7 @@ def _hessian_layer(integral: np.ndarray, size: int, step: int, out: np.ndarray |
     c0 = first * step  # first centre, same for rows and columns
     span_y, span_x = step * (ly - 1) + 1, step * (lx - 1) + 1
 
-    def rows(a: int, b: int) -> np.ndarray:
+    def rows(a: int) -> np.ndarray:
         """Integral rows at centre + a, every ``step``, all columns."""
         return integral[c0 + a : c0 + a + span_y : step]
 
@@ -117,11 +118,11 @@ def _hessian_layer(integral: np.ndarray, size: int, step: int, out: np.ndarray |
         return strip[:, c0 + b + 1 : c0 + b + 1 + span_x : step] - strip[:, c0 + a : c0 + a + span_x : step]
 
     mid = lobe // 2
-    band = rows(lobe, 0) - rows(-(lobe - 1), 0)  # rows centre - (lobe - 1) .. centre + lobe - 1
+    band = rows(lobe) - rows(-(lobe - 1))  # rows centre - (lobe - 1) .. centre + lobe - 1
     dxx = cols(band, -radius, radius) - 3 * cols(band, -mid, mid)
-    upper, lower = rows(0, 0) - rows(-lobe, 0), rows(lobe + 1, 0) - rows(1, 0)  # rows -lobe..-1 and 1..lobe
+    upper, lower = rows(0) - rows(-lobe), rows(lobe + 1) - rows(1)  # rows -lobe..-1 and 1..lobe
     dxy = cols(upper, -lobe, -1) + cols(lower, 1, lobe) - cols(upper, 1, lobe) - cols(lower, -lobe, -1)
-    whole, centre = rows(radius + 1, 0) - rows(-radius, 0), rows(mid + 1, 0) - rows(-mid, 0)
+    whole, centre = rows(radius + 1) - rows(-radius), rows(mid + 1) - rows(-mid)
     dyy = cols(whole, -(lobe - 1), lobe - 1) - 3 * cols(centre, -(lobe - 1), lobe - 1)
     det = dxx.astype(np.float32) * dyy.astype(np.float32)
     cross = dxy.astype(np.float32)
@@ -302,8 +303,9 @@ class Surf:
 
     ``hessian_threshold``: minimum box-filter Hessian determinant (0..255
     intensities, each response divided by the filter area, as OpenCV's
-    SURF; 15 suits the robot's blurry 640x360 terrain frames, OpenCV's usual
-    100..400 suit sharp photos); ``n_octaves`` octaves of ``n_scales`` filter
+    SURF; the default 2 is the classifier's, for low-contrast terrain shrunk
+    to 320 px; 15 matches SIFT's keypoint counts on full 640x360 frames,
+    OpenCV's usual 100..400 suit sharp photos); ``n_octaves`` octaves of ``n_scales`` filter
     sizes each (extrema are sought in the inner ``n_scales - 2``);
     ``upright``: U-SURF, orientation 0; ``max_keypoints``: keep only the
     strongest N (None: all).

@@ -21,8 +21,7 @@ from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
 from amos.vision.errors import VisionError
-
-KERNELS = ("rbf", "chi2")
+from amos.vision.options import KERNELS
 
 
 def kernel_matrix(kernel: str, gamma: float, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
