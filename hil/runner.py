@@ -44,16 +44,11 @@ from typing import Any, Sequence
 import numpy as np
 
 from hil.errors import HilError
+from hil.paths import DATA_ENV, DEFAULT_RUNS, MODELS_DIR, SHARED_TERRAIN
 from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED_TERRAIN = ROOT.parent / "shared" / "data" / "terrain"
-#: Environment variable naming the terrain image folder (<dir>/<class>/<image>).
-DATA_ENV = "AMOS_TERRAIN_DATA"
-MODELS_DIR = ROOT / "models"
-DEFAULT_RUNS = ROOT / "runs"
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 #: Training images per class for the bench's model (the paper used 39).
 TRAIN_PER_CLASS = 40

@@ -26,6 +26,7 @@ import numpy as np
 from amos.capture import METADATA_NAME, TOPICS, Capture, CaptureError, CaptureMessage, read_capture
 from amos.control import CONTROL_PERIOD_S
 from hil.errors import HilError
+from hil.paths import PACKAGED_SCENARIOS
 
 #: Topics only the bench writes (not in amos.capture.TOPICS).
 TRUTH_TOPIC = "/emulator/truth"
@@ -33,8 +34,6 @@ ASSERTIONS_TOPIC = "/hil/assertions"
 CAMERA_TOPIC = "/camera/image"
 #: Metadata key (record "amos") of the scenario's TOML text (hil.runner stores it).
 SCENARIO_KEY = "scenario_toml"
-#: The bench's packaged scenarios (hil/scenarios/<name>.toml).
-PACKAGED_SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 #: How far ahead of the body the camera looks (emulator.camera.CAMERA_AHEAD_M).
 CAMERA_AHEAD_M = 0.3
 
