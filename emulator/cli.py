@@ -3,6 +3,11 @@
 `amos-emulator --link PATH ...` serves the board (the default sub-command,
 `serve`); `amos-emulator sweep ...` runs the energy sweep. Each module in
 COMMAND_MODULES exposes ``register(subparsers)`` and sets ``func``.
+
+This is a small copy of amos.cli_entry (``-v`` anywhere, exit codes in every
+--help, one line on stderr instead of a traceback): the emulator imports
+nothing from amos, so a fault in the stack cannot hide in the board side.
+tests/test_cli_entry.py pins the two against each other.
 """
 
 from __future__ import annotations
@@ -10,47 +15,102 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
+import select
 import sys
 
 from emulator.errors import EmulatorError
 
+PROG = "amos-emulator"
 COMMAND_MODULES = (
     "emulator.serve",
     "emulator.sweep",
     "emulator.textures",
 )
 DEFAULT_COMMAND = "serve"
+VERBOSE_FLAGS = ("-v", "--verbose")
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_BROKEN_PIPE = 0, 1, 2, 130, 141
+#: The codes of amos.exit_codes that the emulator can end with, same numbers and meaning.
+EXIT_CODES: dict[int, str] = {
+    EXIT_OK: "success",
+    EXIT_ERROR: "error, explained in one line on stderr",
+    EXIT_USAGE: "usage error: the command line is wrong",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
+    EXIT_BROKEN_PIPE: "stdout was closed early (e.g. piped into head); output stopped quietly",
+}
+EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES.items())
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Wraps each paragraph on its own and keeps indented lines (tables) as written."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        paragraphs = []
+        for para in text.strip("\n").split("\n\n"):
+            lines = para.splitlines()
+            if any(line.startswith(" ") for line in lines[1:]):
+                paragraphs.append("\n".join(indent + line for line in lines))
+            else:
+                paragraphs.append(super()._fill_text(para, width, indent))
+        return "\n\n".join(paragraphs)
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, set[str]]:
-    parser = argparse.ArgumentParser(prog="amos-emulator", description=__doc__.splitlines()[0])
-    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    parser = argparse.ArgumentParser(
+        prog=PROG, description=__doc__.splitlines()[0], epilog=EPILOG, formatter_class=HelpFormatter
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (anywhere on the line)")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    for command in set(sub.choices.values()):
+        command.epilog = f"{command.epilog}\n\n{EPILOG}" if command.epilog else EPILOG
+        if command.formatter_class is argparse.HelpFormatter:
+            command.formatter_class = HelpFormatter
     return parser, set(sub.choices)
+
+
+def _stdout_reader_gone() -> bool:
+    try:
+        fd = sys.stdout.fileno()
+    except (OSError, ValueError, AttributeError):
+        return False
+    poller = select.poll()
+    poller.register(fd, 0)
+    return any(events & select.POLLERR for _, events in poller.poll(0))
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    verbose = any(a in VERBOSE_FLAGS for a in argv[:cut])
+    argv = [a for a in argv[:cut] if a not in VERBOSE_FLAGS] + argv[cut:]
     parser, commands = build_parser()
-    first = next((a for a in argv if a not in ("-v", "--verbose")), None)
-    if first not in commands and first not in ("-h", "--help"):
+    if not argv or (argv[0] not in commands and argv[0] not in ("-h", "--help")):
         argv.insert(0, DEFAULT_COMMAND)
-        if argv[1:2] and argv[1] in ("-v", "--verbose"):
-            argv[0], argv[1] = argv[1], argv[0]
-    args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
     try:
-        return int(args.func(args) or 0)
-    except EmulatorError as exc:
-        print(f"amos-emulator: error: {exc}", file=sys.stderr)
-        return 1
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit:
+            sys.stdout.flush()  # --help into a closed pipe fails here, not in the interpreter's exit
+            raise
+        args.verbose = verbose
+        logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError as exc:
+        if _stdout_reader_gone():
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return EXIT_BROKEN_PIPE
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except (EmulatorError, OSError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from amos.control import CONTROL_PERIOD_S
+from amos.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP
 from hil.analysis import (
     LEG_NAMES,
     UNKNOWN,
@@ -143,11 +144,11 @@ def outcome_of(summary: dict[str, Any]) -> str:
     """The scenario outcome name (see hil.scenario.EXITS) of a run summary."""
     code = summary.get("exit_code")
     reason = str(summary.get("stop_reason", ""))
-    if code == 0:
+    if code == EXIT_OK:
         return "ok"
-    if code == 2:
+    if code == EXIT_SAFETY_STOP:
         return "link-lost" if "link closed" in reason else "link-failures"
-    if code == 130:
+    if code == EXIT_INTERRUPTED:
         return "interrupted"
     return "error"
 

@@ -1,47 +1,30 @@
 """The `amos-hil` command line: run scenarios, calibrate gait tables, triage and replay captures.
 
-Each module in COMMAND_MODULES exposes ``register(subparsers)`` and sets ``func``.
+Each module in the program's command modules exposes ``register(subparsers)``
+and sets ``func``; amos.cli_entry does the rest (``-v``, exit codes, errors of
+every layer the bench drives: amos's, the emulator's and its own).
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import logging
 import sys
 
-from hil.errors import HilError
+from amos.cli_entry import Program, run
+from amos.errors import AmosError
+from amos.exit_codes import HIL_EXIT_CODES
+from emulator.errors import EmulatorError
 
-COMMAND_MODULES = (
-    "hil.runner",
-    "hil.calibrate",
-    "hil.triage",
-    "hil.replay",
+PROGRAM = Program(
+    prog="amos-hil",
+    description=__doc__.splitlines()[0],
+    command_modules=("hil.runner", "hil.calibrate", "hil.triage", "hil.replay"),
+    errors=(AmosError, EmulatorError),
+    exit_codes=HIL_EXIT_CODES,
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="amos-hil", description=__doc__.splitlines()[0])
-    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
-    sub = parser.add_subparsers(dest="command", required=True)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
-    return parser
-
-
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
-    try:
-        return int(args.func(args) or 0)
-    except HilError as exc:
-        print(f"amos-hil: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130
+    return run(PROGRAM, argv)
 
 
 if __name__ == "__main__":

@@ -54,8 +54,8 @@ from hil.errors import HilError
 
 MODES = ("lockstep", "realtime")
 #: Outcomes a scenario may expect, from the stack's run summary: "ok" (duration
-#: reached, exit 0), "link-lost" (safety stop on a closed port, exit 2),
-#: "link-failures" (safety stop after consecutive failed exchanges, exit 2),
+#: reached, exit 0), "link-lost" (safety stop on a closed port, exit 3),
+#: "link-failures" (safety stop after consecutive failed exchanges, exit 3),
 #: "interrupted" (130), "error" (anything else).
 EXITS = ("ok", "link-lost", "link-failures", "interrupted", "error")
 _FAULT_KEYS = {"corrupt_rate", "drop_rate", "late_rate", "late_ms", "stuck_servo", "disconnect_at"}

@@ -1,14 +1,16 @@
 """`amos run`: the online stack against a port (real board, emulator pty or pyserial URL).
 
-Exit codes: 0 the duration was reached; 1 something could not be opened
-(one line on stderr); 2 safety stop — the link timed out, kept replying
-corrupt bytes or went away (the reason is on stderr); 130 SIGINT (Ctrl-C):
-the loop stops cleanly, sends the standing posture and closes the capture.
+It ends when the duration is reached (0); when something cannot be opened
+(1, one line on stderr); on a safety stop (3): the link timed out, kept
+replying corrupt bytes or went away, and the reason is on stderr; or on
+SIGINT (Ctrl-C, 130): the loop stops cleanly, sends the standing posture and
+closes the capture. Defaults are RunConfig's.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
@@ -18,42 +20,45 @@ from pathlib import Path
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from amos.control import Walk
+    from amos.runtime.config import CLOCKS, RunConfig
 
+    default = {f.name: f.default for f in dataclasses.fields(RunConfig)}
     p = subparsers.add_parser(
         "run",
         help="run the online stack: camera → classifier → gait → controller → MBoard",
         description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--port", required=True, help="/dev/ttyUSB0, an emulator pty path, or a pyserial URL")
     p.add_argument("--camera", help="device index, video file, stream URL, image folder or http(s) snapshot .jpg URL")
     p.add_argument("--model", type=Path, help="terrain model file (amos vision train); needs --camera")
     p.add_argument("--gaits", type=Path, help="gait table TOML (default: the paper's table)")
     p.add_argument("--duration", type=float, metavar="S", help="seconds to run (default: until Ctrl-C)")
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                   help="realtime: wall-clock 26.8 Hz; lockstep: as fast as the emulator answers")
-    p.add_argument("--frame-every", type=int, default=10, metavar="K",
-                   help="lockstep: classify one camera frame every K control steps (default 10)")
-    p.add_argument("--walk", choices=[w.name.lower() for w in Walk], default="forward")
+    p.add_argument("--clock", choices=CLOCKS, default=default["clock"],
+                   help="realtime: wall-clock 26.8 Hz; lockstep: as fast as the emulator answers (default %(default)s)")
+    p.add_argument("--frame-every", type=int, default=default["frame_every"], metavar="K",
+                   help="lockstep: classify one camera frame every K control steps (default %(default)s)")
+    p.add_argument("--walk", choices=[w.name.lower() for w in Walk], default=default["walk"].name.lower())
     p.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the run to MCAP")
-    p.add_argument("--confidence", type=float, default=0.5, help="gait selector confidence threshold")
-    p.add_argument("--hysteresis", type=int, default=3, metavar="N",
-                   help="consecutive confident frames of a new terrain group before switching")
-    p.add_argument("--max-link-failures", type=int, default=3, metavar="N",
-                   help="consecutive failed exchanges before the safety stop")
-    p.add_argument("--link-timeout", type=float, default=0.2, metavar="S")
-    p.add_argument("--classifier-timeout", type=float, default=10.0, metavar="S",
-                   help="report the classifier silent after this long without a result")
-    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+    p.add_argument("--confidence", type=float, default=default["confidence_threshold"],
+                   help="gait selector confidence threshold (default %(default)s)")
+    p.add_argument("--hysteresis", type=int, default=default["hysteresis_frames"], metavar="N",
+                   help="consecutive confident frames of a new terrain group before switching (default %(default)s)")
+    p.add_argument("--max-link-failures", type=int, default=default["max_link_failures"], metavar="N",
+                   help="consecutive failed exchanges before the safety stop (default %(default)s)")
+    p.add_argument("--link-timeout", type=float, default=default["link_timeout_s"], metavar="S",
+                   help="seconds to wait for each board reply (default %(default)s)")
+    p.add_argument("--classifier-timeout", type=float, default=default["classifier_timeout_s"], metavar="S",
+                   help="report the classifier silent after this long without a result (default %(default)s)")
+    p.add_argument("--rt-priority", type=int, default=default["rt_priority"], metavar="N",
                    help="realtime: run the loop thread SCHED_FIFO at priority N (needs privilege; 0 = off)")
-    p.add_argument("--scenario", default="adhoc", help="scenario name stored in the capture")
+    p.add_argument("--scenario", default=default["scenario"], help="scenario name stored in the capture (default %(default)s)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from amos.control import Walk
-    from amos.runtime.config import RunConfig
+    from amos.runtime.config import EXIT_SAFETY_STOP, RunConfig
     from amos.runtime.loop import run_stack
 
     config = RunConfig(
@@ -88,6 +93,6 @@ def _run(args: argparse.Namespace) -> int:
             f"gait {summary.gait} (c={summary.c:g}, {summary.group}), "
             f"{len(summary.gait_switches)} switch(es), {summary.classifications} classification(s)"
         )
-    if summary.exit_code == 2:
+    if summary.exit_code == EXIT_SAFETY_STOP:
         print(f"amos: {summary.stop_reason}", file=sys.stderr)
     return summary.exit_code

@@ -8,14 +8,13 @@ from pathlib import Path
 from typing import Any
 
 from amos.control import Walk
+from amos.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP
 from amos.runtime.errors import RunError
 
 CLOCKS = ("realtime", "lockstep")
 
-#: Exit codes of ``amos run`` (and ``RunSummary.exit_code``).
-EXIT_OK = 0
-EXIT_SAFETY_STOP = 2
-EXIT_INTERRUPTED = 130
+#: Exit codes of ``amos run`` (and ``RunSummary.exit_code``): amos.exit_codes.
+__all__ = ["CLOCKS", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_SAFETY_STOP", "RunConfig", "RunSummary"]
 
 
 @dataclass(frozen=True)
@@ -70,7 +69,7 @@ class RunConfig:
 class RunSummary:
     """What a run did and why it ended; ``to_dict`` is the ``--json`` output.
 
-    exit_code: 0 duration reached, 2 safety stop (link), 130 interrupted.
+    exit_code: 0 duration reached, 3 safety stop (link), 130 interrupted (amos.exit_codes).
     gait_switches: ``GaitDecision.to_dict()`` plus "step", in order.
     timing: real-time loop timing (``TimingStats.to_dict()``), None in lockstep.
     log_duration_s: steps × 0.0372 s in lockstep, the loop's wall time in real
