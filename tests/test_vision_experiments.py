@@ -12,17 +12,9 @@ from skimage import data as skdata
 
 from amos.cli import main
 from amos.vision.classifier import TerrainClassifier
-from amos.vision.experiment_plots import FIGURES
-from amos.vision.experiments import (
-    CSV_FILES,
-    QUICK_PLAN,
-    FeatureCache,
-    configurations,
-    fit_cached,
-    object_split,
-    read_csv,
-    uncache,
-)
+from amos.experiments.measure import FeatureCache, configurations, fit_cached, object_split, uncache
+from amos.experiments.plots import FIGURES
+from amos.experiments.results import CSV_FILES, QUICK_PLAN, read_csv
 from amos.vision.features import SiftFeatures
 from amos.vision.images import Blurred
 

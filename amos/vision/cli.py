@@ -62,7 +62,7 @@ def register(subparsers) -> None:
 
 
 def _experiments(args: argparse.Namespace) -> int:
-    from amos.vision.experiments import run_cli
+    from amos.experiments.cli import run_cli
 
     return run_cli(args)
 

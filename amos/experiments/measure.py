@@ -1,4 +1,4 @@
-"""Reproduce the paper's vision figures (Zenker et al. 2013, Figs. 4, 6, 7, 8, 9) and accuracy under motion blur.
+"""Measure what the paper's vision figures show (Zenker et al. 2013, Figs. 4, 6, 7, 8, 9) and accuracy under motion blur.
 
 Each image's features are extracted once per extractor configuration
 (:class:`FeatureCache`) and reused by every experiment: a configuration's
@@ -8,18 +8,17 @@ predictions are exactly those of :class:`TerrainClassifier`. Splits follow
 file order (:func:`amos.vision.data.block_split` for terrain,
 :func:`object_split` for the object set) and are seeded.
 
-:func:`run_experiments` returns the measured rows; :func:`write_results`
-writes them as CSV plus ``run.json``; :mod:`amos.vision.experiment_plots`
-draws the figures and ``report.md`` from those files.
+:func:`run_experiments` returns the measured rows;
+:func:`amos.experiments.results.write_results` writes them as CSV plus
+``run.json``; :mod:`amos.experiments.plots` draws the figures and
+``report.md`` from those files.
 """
 
 from __future__ import annotations
 
-import csv
-import json
 import logging
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -28,6 +27,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
+from amos.experiments.results import DEFAULT, ExperimentPlan, ExperimentResults
 from amos.vision.classifier import PAPER_CONFIG, TerrainClassifier, augment_blurred, build_pipeline
 from amos.vision.data import Split, block_split, load_image_folder
 from amos.vision.errors import VisionError
@@ -40,49 +40,12 @@ log = logging.getLogger(__name__)
 
 #: Feature types of the paper's figures, each in the paper's configuration.
 PAPER_FEATURES = ("sift", "surf", "hue")
-#: Name of the project's default configuration in the results.
-DEFAULT = "default"
 #: Motion-blur direction of the blurred test frames (radians): the ground moves along the
 #: image's vertical axis while the robot walks.
 BLUR_ANGLE = np.pi / 2
 
 _EXTRACTORS = (SiftFeatures, SurfFeatures, HueHistogram)
 _LOCAL = (SiftFeatures, SurfFeatures)
-
-
-@dataclass(frozen=True)
-class ExperimentPlan:
-    """What to run. Sizes larger than a data set allows are dropped (and logged)."""
-
-    class_counts: tuple[int, ...] = (2, 5, 10, 15, 20)
-    class_repeats: int = 3  # seeded class subsets (and object splits) per count
-    objects_train_per_class: int = 30
-    train_sizes: tuple[int, ...] = (5, 10, 20, 39, 80, 160)
-    train_repeats: int = 3  # seeded held-out terrain blocks
-    confusion_train_per_class: int = 39
-    blur_lengths: tuple[int, ...] = (5, 10, 20)
-    vocabulary_size: int | None = None  # None: each configuration's own
-    max_images_per_class: int | None = None  # None: all (first N in file order otherwise)
-    timing_images: int = 100  # frames per data set and configuration timed end to end
-    n_blocks: int = 5
-    gap: int = 5
-    seed: int = 0
-    cv_threads: int = 1  # OpenCV, BLAS and OpenMP threads (more than 1 thrashes on a loaded machine)
-
-
-#: A few classes and images and a small vocabulary: seconds, for tests and a first look.
-QUICK_PLAN = ExperimentPlan(
-    class_counts=(2, 3),
-    class_repeats=1,
-    objects_train_per_class=10,
-    train_sizes=(4, 8, 16),
-    train_repeats=1,
-    confusion_train_per_class=16,
-    blur_lengths=(5, 10),
-    vocabulary_size=20,
-    max_images_per_class=60,
-    timing_images=10,
-)
 
 
 #: An experiment input: an image path (str), or :class:`~amos.vision.images.Blurred` of one.
@@ -224,33 +187,6 @@ def configurations(vocabulary_size: int | None = None) -> dict[str, dict]:
     if vocabulary_size is not None:
         configs = {name: {**params, "vocabulary_size": vocabulary_size} for name, params in configs.items()}
     return configs
-
-
-@dataclass(frozen=True)
-class ExperimentResults:
-    """Rows of every experiment (lists of flat dicts, one CSV each) and run facts."""
-
-    plan: ExperimentPlan
-    configs: dict[str, dict]
-    datasets: dict[str, dict]
-    classes: list[dict] = field(default_factory=list)  # Fig. 4
-    training: list[dict] = field(default_factory=list)  # Fig. 6
-    keypoints: list[dict] = field(default_factory=list)  # Fig. 7
-    timing: list[dict] = field(default_factory=list)  # Fig. 8
-    confusion: list[dict] = field(default_factory=list)  # Fig. 9
-    blur: list[dict] = field(default_factory=list)
-    seconds: float = 0.0
-
-
-#: CSV file of each result list.
-CSV_FILES = {
-    "classes": "fig4_classes.csv",
-    "training": "fig6_training.csv",
-    "keypoints": "fig7_keypoints.csv",
-    "timing": "fig8_time.csv",
-    "confusion": "fig9_confusion.csv",
-    "blur": "blur.csv",
-}
 
 
 class _Runner:
@@ -416,74 +352,3 @@ def _run(terrain_dir, objects_dir, plan: ExperimentPlan, configs: dict[str, dict
     seconds = time.perf_counter() - start
     log.info("experiments done in %.0f s (%d cached feature sets)", seconds, len(cache))
     return ExperimentResults(plan, runner.configs, datasets, classes, training, keypoints, timing, confusion, blur, seconds)
-
-
-def write_results(results: ExperimentResults, out_dir: str | Path, command: str = "") -> list[Path]:
-    """Write one CSV per experiment and ``run.json`` (plan, configurations, data sets, runtime) to ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for attr, name in CSV_FILES.items():
-        rows = getattr(results, attr)
-        path = out / name
-        with path.open("w", newline="") as fh:
-            if rows:
-                writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-                writer.writeheader()
-                writer.writerows({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()} for row in rows)
-        written.append(path)
-    run = {
-        "command": command,
-        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        "seconds": round(results.seconds, 1),
-        "plan": asdict(results.plan),
-        "configs": results.configs,
-        "paper_config": dict(PAPER_CONFIG),
-        "datasets": results.datasets,
-        "opencv": cv2.__version__,
-    }
-    path = out / "run.json"
-    path.write_text(json.dumps(run, indent=2) + "\n")
-    written.append(path)
-    return written
-
-
-def read_csv(path: str | Path) -> list[dict]:
-    """Rows of a results CSV, numbers converted back to int or float."""
-    rows = []
-    with Path(path).open(newline="") as fh:
-        for row in csv.DictReader(fh):
-            rows.append({k: _number(v) for k, v in row.items()})
-    return rows
-
-
-def _number(text: str):
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
-def run_cli(args) -> int:
-    """``amos vision experiments``: run, write CSVs, draw figures, write the report."""
-    import shlex
-    import sys
-
-    from amos.vision.experiment_plots import render
-
-    for name in ("terrain", "objects"):
-        if not Path(getattr(args, name)).is_dir():
-            raise VisionError(f"--{name} {getattr(args, name)} is not a directory of <class>/<image> folders")
-    plan = replace(QUICK_PLAN if args.quick else ExperimentPlan(), seed=args.seed, cv_threads=args.threads)
-    results = run_experiments(args.terrain, args.objects, plan, progress=args.progress)
-    command = "amos vision experiments " + shlex.join(sys.argv[sys.argv.index("experiments") + 1 :] if "experiments" in sys.argv else [])
-    files = write_results(results, args.out, command) + render(args.out)
-    if args.json:
-        print(json.dumps({"files": [str(f) for f in files], "seconds": round(results.seconds, 1)}))
-    else:
-        for f in files:
-            print(f)
-        print(f"done in {results.seconds / 60:.1f} min; report: {Path(args.out) / 'report.md'}")
-    return 0

@@ -1,4 +1,4 @@
-"""Figures (PNG) and the Markdown report of :mod:`amos.vision.experiments`, drawn from its CSV files and run.json."""
+"""Figures (PNG) and the Markdown report of the experiments, drawn from their CSV files and run.json (:mod:`amos.experiments.results`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amos.vision.experiments import CSV_FILES, DEFAULT, read_csv
+from amos.experiments.results import CSV_FILES, DEFAULT, read_csv
 from amos.vision.groups import UNKNOWN
 
 #: The paper's statements (Zenker et al. 2013, section II) that the report puts beside ours.
@@ -447,5 +447,5 @@ length; the models are those of Fig. 9. {augmented}
 
 {", ".join(f"`{name}`" for name in CSV_FILES.values())}: the measured rows; `run.json`: plan,
 configurations, data sets and runtime. Redraw the figures and this report from them with
-`python -c "from amos.vision.experiment_plots import render; render('DIR')"`.
+`python -c "from amos.experiments.plots import render; render('DIR')"`.
 """
