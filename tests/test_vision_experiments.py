@@ -69,6 +69,15 @@ def test_quick_run_writes_every_figure_csv_and_report(quick_run):
     assert json.loads((out / "run.json").read_text())["plan"]["vocabulary_size"] == QUICK_PLAN.vocabulary_size
 
 
+def test_run_json_records_the_command_that_reproduces_the_run(quick_run, textures):
+    """The command comes from the parsed arguments (the test's argv is pytest's, not amos's)."""
+    out, _ = quick_run
+    command = json.loads((out / "run.json").read_text())["command"]
+    assert command == (f"amos vision experiments --terrain {textures} --objects {textures} --out {out} "
+                       "--quick --seed 0 --threads 1")
+    assert f"`{command}`" in (out / "report.md").read_text()
+
+
 def test_quick_run_numbers_are_sane(quick_run):
     out, _ = quick_run
     configs = set(configurations())
