@@ -12,6 +12,8 @@ _REFERENCE_C = (0.04, 0.06, 0.19)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from amos.control.controller import DEFAULT_C, DEFAULT_PSN_INPUT, Walk
+
     parser = subparsers.add_parser("control", help="neural locomotion controller, offline")
     sub = parser.add_subparsers(dest="control_command", required=True)
 
@@ -21,15 +23,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Columns: step, cpg0, cpg1, pcpg0, pcpg1, then the 19 motor commands "
         "in [-1, 1] (TR0..BJ).",
     )
-    trace.add_argument("--c", type=float, default=0.19, help="CPG control input (default 0.19)")
+    trace.add_argument("--c", type=float, default=DEFAULT_C, help="CPG control input (default %(default)s)")
     trace.add_argument("--steps", type=int, default=300, help="number of steps (default 300)")
     trace.add_argument(
         "--walk",
-        choices=("forward", "backward", "left", "right", "stop"),
+        choices=[w.name.lower() for w in Walk],
         help="walking direction (default forward)",
     )
     trace.add_argument("--turn", choices=("left", "right"), help="turn on the spot (= --walk left|right)")
-    trace.add_argument("--psn-input", type=float, default=1.0, help="PSN input I (default 1)")
+    trace.add_argument("--psn-input", type=float, default=DEFAULT_PSN_INPUT, help="PSN input I (default %(default)s)")
     trace.add_argument(
         "--switch",
         action="append",

@@ -34,6 +34,10 @@ from amos.control.network import (
     VelocityRegulatingNetwork,
 )
 
+#: Control input c of a new controller: the tripod gait (the paper's c for stiff ground).
+DEFAULT_C = 0.19
+#: PSN input I of a new controller (1 normal; 0 swaps the PSN outputs).
+DEFAULT_PSN_INPUT = 1.0
 #: Backbone joint pre-motor value (constant).
 BJ_PREMOTOR = -0.05
 #: Delay line lengths of the reference (steps): tau and tauL.
@@ -153,7 +157,7 @@ class Controller:
     where a leg's CTr command starts to rise (see ``lift_onsets``).
     """
 
-    def __init__(self, c: float = 0.19, walk: Walk = Walk.FORWARD, psn_input: float = 1.0) -> None:
+    def __init__(self, c: float = DEFAULT_C, walk: Walk = Walk.FORWARD, psn_input: float = DEFAULT_PSN_INPUT) -> None:
         self.c = c
         self.walk = walk
         self.psn_input = psn_input
