@@ -66,3 +66,27 @@ def test_train_with_pyramid_and_dense_sift(folder, tmp_path, capsys):
     assert params["pyramid_levels"] == 1 and params["dense_step"] == 16
     assert main(["vision", "train", str(folder), "--out", str(model), "--pyramid-levels", "9"]) == 1
     assert "pyramid_levels" in capsys.readouterr().err
+
+
+def test_evaluate_json_into_a_closed_pipe_ends_quietly(folder, tmp_path):
+    """`amos vision evaluate --json | head`: the reader may go before the line is written; no traceback."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from amos.exit_codes import EXIT_BROKEN_PIPE
+
+    model = tmp_path / "m.npz"
+    assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10",
+                 "--vocabulary-size", "12"]) == 0
+    read, write = os.pipe()
+    os.close(read)
+    root = Path(__file__).resolve().parents[1]
+    try:
+        proc = subprocess.run([sys.executable, "-m", "amos", "vision", "evaluate", str(model), str(folder), "--json"],
+                              stdout=write, stderr=subprocess.PIPE, text=True, timeout=300, cwd=root,
+                              env={**os.environ, "PYTHONPATH": str(root)})
+    finally:
+        os.close(write)
+    assert proc.returncode == EXIT_BROKEN_PIPE and "Traceback" not in proc.stderr, proc.stderr
