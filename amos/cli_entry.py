@@ -26,7 +26,7 @@ VERBOSE_FLAGS = ("-v", "--verbose")
 
 @dataclass(frozen=True)
 class Program:
-    """One command line: its name, sub-command modules and the errors it reports as one line."""
+    """One command line: its name, sub-command modules, the errors it reports as one line, its exit codes."""
 
     prog: str
     description: str
@@ -34,8 +34,6 @@ class Program:
     errors: tuple[type[BaseException], ...] = (AmosError,)
     #: Code → meaning, listed at the end of every --help.
     exit_codes: Mapping[int, str] = field(default_factory=lambda: dict(EXIT_CODES))
-    #: Sub-command used when the line names none (``amos-emulator --link ...`` serves).
-    default_command: str | None = None
 
 
 class HelpFormatter(argparse.HelpFormatter):
@@ -88,13 +86,6 @@ def build_parser(program: Program) -> argparse.ArgumentParser:
     return parser
 
 
-def _with_default_command(parser: argparse.ArgumentParser, program: Program, argv: list[str]) -> list[str]:
-    if program.default_command is None or not argv or argv[0] in ("-h", "--help"):
-        return argv
-    commands = next(a.choices for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return argv if argv[0] in commands else [program.default_command, *argv]
-
-
 def _stdout_reader_gone() -> bool:
     """True when stdout is a pipe whose reading end is closed (poll reports POLLERR)."""
     try:
@@ -116,7 +107,7 @@ def _parse(program: Program, argv: Sequence[str] | None) -> argparse.Namespace:
     parser = build_parser(program)
     rest, verbose = split_verbose(list(sys.argv[1:] if argv is None else argv))
     try:
-        args = parser.parse_args(_with_default_command(parser, program, rest))
+        args = parser.parse_args(rest)
     except SystemExit:
         sys.stdout.flush()  # --help into a closed pipe fails here, not in the interpreter's exit
         raise
@@ -138,10 +129,7 @@ def run(program: Program, argv: Sequence[str] | None = None) -> int:
             return EXIT_BROKEN_PIPE
         print(f"{program.prog}: error: {exc}", file=sys.stderr)  # another pipe (a child process)
         return EXIT_ERROR
-    except program.errors as exc:
-        print(f"{program.prog}: error: {exc}", file=sys.stderr)
-        return EXIT_ERROR
-    except OSError as exc:  # the system refused: a full disk, a missing or forbidden path
+    except (*program.errors, OSError) as exc:  # OSError: a full disk, a missing or forbidden path
         print(f"{program.prog}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:

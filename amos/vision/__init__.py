@@ -10,7 +10,7 @@ import importlib
 #: `amos.vision.groups` (the terrain → group table) costs no OpenCV or
 #: scikit-learn import.
 _HOMES = {
-    "FEATURES": "classifier", "OBJECTS_CONFIG": "classifier", "PAPER_CONFIG": "classifier",
+    "FEATURES": "options", "OBJECTS_CONFIG": "classifier", "PAPER_CONFIG": "classifier",
     "Classification": "classifier", "TerrainClassifier": "classifier", "augment_blurred": "classifier",
     "build_pipeline": "classifier", "load_model": "classifier",
     "ImageFolder": "data", "Split": "data", "block_split": "data", "load_image_folder": "data",
