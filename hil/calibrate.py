@@ -78,7 +78,7 @@ def energy_point(c: float, current_A: np.ndarray, distance_m: float) -> Point:
 
 def _walk(c: float, group: str, duration_s: float, port: str | None, work: Path,
           ask_distance: Callable[[float], float]) -> Point:
-    from amos.capture import read_capture
+    from amos.capture import read_run
 
     from hil.runner import Emulator, read_truth, run_stack_process
     from hil.scenario import Camera, Scenario, Segment
@@ -104,9 +104,9 @@ def _walk(c: float, group: str, duration_s: float, port: str | None, work: Path,
     finally:
         if emulator is not None:
             emulator.stop()
-    sensors = read_capture(record).topic("/mboard/sensors")
-    steps = np.array([m.message["step"] for m in sensors])
-    current = np.array([m.message["current_A"] for m in sensors])
+    run = read_run(record)
+    steps = np.flatnonzero(run.measured)  # the steps with a sensor reading
+    current = run.current_A[steps]
     keep = steps >= SKIP_STEPS
     if keep.sum() < 10:
         raise CalibrationError(f"c={c:g}: the walk is too short to measure; use a longer --duration")

@@ -4,7 +4,8 @@ The scenario comes from the capture (its TOML text in the "amos" metadata
 record, key ``scenario_toml``, which ``amos-hil run`` stores), else from
 ``--scenario FILE``, else from the packaged ``hil/scenarios/<hil_scenario>.toml``.
 The observation is rebuilt with the runner's own ``observation_from`` from
-the capture's stack topics, /emulator/truth and /run/summary, and checked by
+the capture's ``amos.capture.run_record`` (stack topics, /emulator/truth,
+/run/summary), and checked by
 ``hil.assertions.evaluate``: a replay gives the live run's verdict. Output is
 ``amos-hil run``'s table or JSON (plus ``"replay": true``); exit 0 on pass,
 1 on fail.
@@ -25,7 +26,6 @@ from hil.triage_data import (
     ASSERTIONS_TOPIC,
     PACKAGED_SCENARIOS,
     SCENARIO_KEY,
-    TRUTH_TOPIC,
     TriageError,
     open_capture,
 )
@@ -57,16 +57,12 @@ def scenario_of(capture: Any, override: Path | None = None) -> Any:
 
 def observation_of(capture: Any) -> tuple[Any, dict[str, Any]]:
     """(hil.assertions.Observation, run summary) rebuilt from a capture as the runner builds them."""
+    from amos.capture import run_record
+
     from hil.runner import observation_from
 
-    summaries = capture.topic("/run/summary")
-    summary = dict(summaries[-1].message) if summaries else {}
-    truth = [m.message for m in capture.topic(TRUTH_TOPIC)]
-    try:
-        return observation_from(capture, truth, summary), summary
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise TriageError(f"{capture.path}: a sensor, decision or truth message lacks a field or has "
-                          f"a wrong type ({type(exc).__name__}: {exc})") from None
+    run = run_record(capture)
+    return observation_from(run), dict(run.summary or {})
 
 
 def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None = None) -> tuple[Any, dict]:

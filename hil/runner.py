@@ -350,38 +350,21 @@ def read_truth(path: Path) -> list[dict[str, Any]]:
     return out
 
 
-def observation_from(capture: Any, truth: list[dict[str, Any]], summary: dict[str, Any]):
-    """An assertions.Observation from the stack's capture and the emulator's truth."""
+def observation_from(run: Any, truth: list[dict[str, Any]] | None = None, summary: dict[str, Any] | None = None):
+    """An assertions.Observation from a RunRecord (``amos.capture.read_run``).
+
+    A Capture is read into one first, with the emulator's truth rows and the
+    run summary when they are not in it (the stack's own capture).
+    """
+    from amos.capture import Capture, run_record
+
     from hil.assertions import Observation
 
-    sensors = capture.topic("/mboard/sensors")
-    steps_total = int(summary.get("steps") or (sensors[-1].message["step"] + 1 if sensors else 0))
-    foot = np.ones((steps_total, 6))
-    current = np.zeros(steps_total)
-    have = np.zeros(steps_total, dtype=bool)
-    for m in sensors:
-        s = int(m.message["step"])
-        if 0 <= s < steps_total:
-            foot[s] = m.message["foot"]
-            current[s] = m.message["current_A"]
-            have[s] = True
-    # a step without a reply (fault) keeps the previous reading
-    for s in range(1, steps_total):
-        if not have[s] and have[s - 1]:
-            foot[s], current[s], have[s] = foot[s - 1], current[s - 1], True
-    decisions = tuple(
-        (int(m.message["step"]), str(m.message["gait"]), float(m.message["c"]))
-        for m in capture.topic("/gait/decision")
-    )
-    x = None
-    if truth:
-        xs = np.array([t["x_m"] for t in truth], dtype=np.float64)
-        # The state after the motor frame of stack step s (the emulator's frame count s + 1): in
-        # lockstep that is the emulator's step s + 1; in real time the emulator steps on its own clock.
-        frames = np.array([t.get("frames", t["step"]) for t in truth], dtype=np.float64)
-        last = np.flatnonzero(np.diff(np.append(frames, np.inf)) > 0)  # the last row of each frame count
-        x = np.interp(np.arange(steps_total) + 1, frames[last], xs[last])
-    return Observation(foot=foot, current_A=current, decisions=decisions, summary=summary, x_m=x)
+    if isinstance(run, Capture):
+        run = run_record(run, truth=truth, summary=summary)
+    decisions = tuple((d.step, d.gait, float(d.c)) for _, d in run.decisions)
+    return Observation(foot=np.array(run.foot), current_A=np.array(run.current_A), decisions=decisions,
+                       summary=dict(run.summary or {}), x_m=None if run.x_m is None else np.array(run.x_m))
 
 
 def truth_offset_ns(stack_capture: Any, truth: list[dict[str, Any]]) -> int:

@@ -1,20 +1,20 @@
 """A capture's time series, aligned by control step, for triage and replay.
 
-``load_run(path)`` reads an MCAP capture (truncated files included, see
-``amos.capture.read_capture``) and turns its topics into arrays indexed by
-control step: foot contacts and current as the stack received them
-(/mboard/sensors), c (/control/commands), the classifications, gait
+``load_run(path)`` reads an MCAP capture with ``amos.capture.read_run``
+(truncated and damaged files included) and keeps the steps from the first
+to the last sensor reading: foot contacts and current as the stack received
+them (/mboard/sensors), c (/control/commands), the classifications, gait
 decisions, link errors, camera frames and, when the bench wrote them, the
 emulator's ground truth (/emulator/truth) and the assertions (/hil/assertions).
 
-Steps missing from /mboard/sensors (failed exchanges, a cut-off file) are
-filled with the previous reading and counted in ``RunData.filled_steps``.
+Steps missing from /mboard/sensors (failed exchanges, a lost chunk) are
+filled as read_run fills them (the previous reading) and counted in
+``RunData.filled_steps``; ``RunData.losses`` says what the file lost, in
+steps and seconds.
 """
 
 from __future__ import annotations
 
-import base64
-import binascii
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -23,13 +23,22 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from amos.capture import METADATA_NAME, TOPICS, Capture, CaptureError, CaptureMessage, read_capture
+from amos.capture import (
+    ASSERTIONS_TOPIC,
+    TOPICS,
+    TRUTH_TOPIC,
+    Capture,
+    CaptureError,
+    CaptureMessage,
+    ImageFrame,
+    Losses,
+    read_capture,
+    run_record,
+)
 from amos.control import CONTROL_PERIOD_S
 from hil.errors import HilError
 
-#: Topics only the bench writes (not in amos.capture.TOPICS).
-TRUTH_TOPIC = "/emulator/truth"
-ASSERTIONS_TOPIC = "/hil/assertions"
+#: The camera topic (TRUTH_TOPIC and ASSERTIONS_TOPIC, the bench's own, come from amos.capture).
 CAMERA_TOPIC = "/camera/image"
 #: Metadata key (record "amos") of the scenario's TOML text (hil.runner stores it).
 SCENARIO_KEY = "scenario_toml"
@@ -43,21 +52,8 @@ class TriageError(HilError):
     """A capture that cannot be triaged or replayed (unreadable, foreign, empty)."""
 
 
-@dataclass(frozen=True)
-class Frame:
-    """One camera image: log time, position in the topic, format and undecoded base64 data."""
-
-    index: int
-    log_time_ns: int
-    format: str
-    data_b64: str
-
-    def decode(self) -> bytes | None:
-        """The image bytes, or None when the base64 is broken."""
-        try:
-            return base64.b64decode(self.data_b64, validate=True)
-        except (binascii.Error, ValueError):
-            return None
+#: One camera image of a capture (amos.capture.ImageFrame).
+Frame = ImageFrame
 
 
 @dataclass(frozen=True)
@@ -85,6 +81,7 @@ class RunData:
     frames: tuple[Frame, ...]
     summary: dict[str, Any] | None
     metadata: Mapping[str, str] = field(default_factory=dict)
+    losses: Losses | None = None
 
     @property
     def steps(self) -> int:
@@ -176,23 +173,6 @@ class RunData:
         return terrain if isinstance(terrain, str) else None
 
 
-def _step_of(message: CaptureMessage) -> int | None:
-    step = message.message.get("step") if isinstance(message.message, dict) else None
-    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
-        return None
-    return step
-
-
-def _floats(value: Any, n: int) -> np.ndarray | None:
-    if not isinstance(value, list) or len(value) != n:
-        return None
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        return None
-    return arr if np.isfinite(arr).all() else None
-
-
 def number(value: Any) -> float:
     """A JSON number as float; nan for anything else."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -224,72 +204,31 @@ def open_capture(path: str | Path) -> Capture:
 def load_run(path: str | Path) -> RunData:
     """Read a capture into a RunData; TriageError for a foreign or unreadable file."""
     capture = open_capture(path)
-    sensors: dict[int, tuple[np.ndarray, float]] = {}
-    c_at: dict[int, float] = {}
-    truth_at: dict[int, dict[str, Any]] = {}
-    by_topic: dict[str, list[CaptureMessage]] = {}
-    frames: list[Frame] = []
-    summary = None
-    for m in capture.messages:
-        if not isinstance(m.message, dict):
-            continue
-        if m.topic == CAMERA_TOPIC:
-            data = m.message.get("data")
-            if isinstance(data, str):
-                frames.append(Frame(len(frames), m.log_time_ns, str(m.message.get("format", "jpeg")), data))
-            continue
-        if m.topic == "/run/summary":
-            summary = m.message
-            continue
-        by_topic.setdefault(m.topic, []).append(m)
-        step = _step_of(m)
-        if step is None:
-            continue
-        if m.topic == "/mboard/sensors":
-            foot = _floats(m.message.get("foot"), 6)
-            if foot is not None:
-                sensors[step] = (foot, number(m.message.get("current_A")))
-        elif m.topic == "/control/commands" or (m.topic == "/control/neurons" and step not in c_at):
-            c_at[step] = number(m.message.get("c"))
-        elif m.topic == TRUTH_TOPIC:
-            truth_at[step] = m.message
-    steps = sorted(sensors)
-    if not steps:
+    run = run_record(capture)
+    measured = np.flatnonzero(run.measured)
+    if not measured.size:
         raise TriageError(
             f"{capture.path}: no sensor readings (/mboard/sensors) to analyse"
             + ("" if capture.complete else f"; the file is cut off, {capture.lost_bytes} bytes unreadable")
         )
-    step0, n = steps[0], steps[-1] - steps[0] + 1
-    foot = np.ones((n, 6), dtype=np.float64)
-    current = np.full(n, math.nan)
-    c = np.full(n, math.nan)
-    truth: list[dict[str, Any] | None] = [None] * n
-    last_foot, last_current, last_c, last_truth = foot[0], math.nan, math.nan, None
-    for i in range(n):
-        step = step0 + i
-        if step in sensors:
-            last_foot, last_current = sensors[step]
-        foot[i], current[i] = last_foot, last_current
-        last_c = c_at.get(step, last_c)
-        c[i] = last_c
-        # The emulator numbers its records by steps taken (1 after the first step).
-        last_truth = truth_at.get(step + 1, truth_at.get(step, last_truth))
-        truth[i] = last_truth
-    meta = dict(capture.metadata.get(METADATA_NAME, {}))
+    a, b = int(measured[0]), int(measured[-1]) + 1
+    by_topic = {t: tuple(capture.topic(t)) for t in
+                ("/vision/classification", "/gait/decision", "/mboard/errors", "/run/events", ASSERTIONS_TOPIC)}
     return RunData(
         capture=capture,
-        step0=step0,
-        foot=foot,
-        current_A=current,
-        c=c,
-        filled_steps=n - len(steps),
-        truth=tuple(truth),
-        classifications=tuple(by_topic.get("/vision/classification", ())),
-        decisions=tuple(by_topic.get("/gait/decision", ())),
-        errors=tuple(by_topic.get("/mboard/errors", ())),
-        events=tuple(by_topic.get("/run/events", ())),
-        assertions=tuple(by_topic.get(ASSERTIONS_TOPIC, ())),
-        frames=tuple(frames),
-        summary=summary,
-        metadata=meta,
+        step0=a,
+        foot=run.foot[a:b],
+        current_A=run.current_A[a:b],
+        c=run.c[a:b],
+        filled_steps=(b - a) - measured.size,
+        truth=tuple(None if t is None else dict(t) for t in run.truth[a:b]),
+        classifications=by_topic["/vision/classification"],
+        decisions=by_topic["/gait/decision"],
+        errors=by_topic["/mboard/errors"],
+        events=by_topic["/run/events"],
+        assertions=by_topic[ASSERTIONS_TOPIC],
+        frames=run.frames,
+        summary=dict(run.summary) if run.summary is not None else None,
+        metadata=dict(run.metadata),
+        losses=run.losses,
     )

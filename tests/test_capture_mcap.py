@@ -16,8 +16,9 @@ STEP_NS = 37_200_000
 TINY_JPEG = bytes.fromhex("ffd8ffe000104a46494600010100000100010000ffd9")
 
 
-def _record(path, steps=100, chunk_interval_s=1.0):
-    with Recorder(path, {"scenario": "unit", "model": "none"}, chunk_interval_s=chunk_interval_s) as rec:
+def _record(path, steps=100, chunk_interval_s=1.0, compress=True):
+    with Recorder(path, {"scenario": "unit", "model": "none"}, chunk_interval_s=chunk_interval_s,
+                  compress=compress) as rec:
         rec.register_all(TOPICS)
         rec.register("/hil/assertions", "hil.Assertion", {"type": "object", "properties": {"ok": {"type": "boolean"}}})
         for step in range(steps):
@@ -153,7 +154,7 @@ def test_reader_rejects_foreign_file(tmp_path):
 
 def test_corrupt_chunk_is_skipped_and_reported(tmp_path):
     path = tmp_path / "run.mcap"
-    _record(path, steps=100)
+    _record(path, steps=100, compress=False)  # the step numbers are found in the file's bytes
     data = bytearray(path.read_bytes())
     needle = b'"step":40,'
     at = data.find(needle)

@@ -85,7 +85,9 @@ def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, 
     renderer = CameraRenderer(TextureImages(seed=0, size=64), size=(96, 64))
     meta = {"scenario": "unit-triage", "clock": "lockstep", "scenario_toml": SCENARIO}
     injected = {"misses": [], "frames": 0, "body": []}
-    with Recorder(path, meta) as rec:
+    # Uncompressed: the summary section then stays within the last 3 % of the file, as in a long run,
+    # so the cut fractions below fall into the messages.
+    with Recorder(path, meta, compress=False) as rec:
         rec.register_all(TOPICS)
         rec.register("/emulator/truth", "hil.Truth", {"type": "object"})
         rec.register("/hil/assertions", "hil.Assertion", {"type": "object"})

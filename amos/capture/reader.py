@@ -1,9 +1,14 @@
-"""Read an MCAP capture back, tolerating a truncated or partly corrupt file.
+"""Read an MCAP capture back, tolerating a truncated or partly damaged file.
 
-``read_capture`` walks the file record by record. A record cut off by the end
-of the file (a crashed or killed run) ends the read: everything before it is
-kept, and ``lost_bytes`` / ``lost_messages`` say what was dropped. A chunk
-whose CRC does not match is skipped and reported in ``problems``.
+``read_capture`` walks the file record by record and decodes what it can. A
+record cut off by the end of the file (a crashed or killed run) ends the
+read: everything before it is kept, and ``lost_bytes`` / ``lost_messages``
+say what was dropped. A chunk that cannot be read (CRC mismatch, bad
+compressed data) is skipped and listed in ``lost_chunks`` with the log-time
+span its header gives. Schema and channel definitions are taken from
+wherever they survive — any chunk (the recorder repeats them in every
+chunk), the file's top level or its summary section — before any message is
+decoded, so a damaged first chunk costs only that chunk's messages.
 """
 
 from __future__ import annotations
@@ -16,10 +21,11 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Iterator, Mapping, NamedTuple
 
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, breakup_chunk
 
 from amos.capture.errors import CaptureError
@@ -28,6 +34,9 @@ MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
 # Chunk record fields before its records: start, end, uncompressed size, crc.
 _CHUNK_HEAD = struct.Struct("<QQQI")
+_TOP_LEVEL = {Opcode.MESSAGE: Message, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata}
+_BAD_DATA = (CRCValidationError, McapError, struct.error, UnicodeDecodeError, ValueError,
+             zstandard.ZstdError, EOFError, RuntimeError)
 
 
 class CaptureMessage(NamedTuple):
@@ -39,12 +48,24 @@ class CaptureMessage(NamedTuple):
 
 
 @dataclass(frozen=True)
+class LostChunk:
+    """A chunk that could not be read: where it is, the log times its header gives, why."""
+
+    offset: int
+    start_ns: int | None
+    end_ns: int | None
+    reason: str
+
+
+@dataclass(frozen=True)
 class Capture:
     """A capture's messages (file order), topics, metadata, and what could not be read.
 
     ``complete``: the footer was reached. ``lost_bytes``: bytes after the last
-    readable record. ``lost_messages``: complete messages seen in the cut-off
-    chunk (a lower bound; its rest is gone), or None if that chunk is compressed.
+    readable record (0 when the file was cut on a record boundary).
+    ``lost_messages``: complete messages seen in the cut-off chunk (a lower
+    bound; its rest is gone). ``lost_chunks``: unreadable chunks, each also
+    described in ``problems``.
     """
 
     path: Path
@@ -56,6 +77,9 @@ class Capture:
     lost_bytes: int = 0
     lost_messages: int | None = 0
     problems: tuple[str, ...] = field(default=())
+    lost_chunks: tuple[LostChunk, ...] = field(default=())
+    #: Log-time span (first, last ns) of the cut-off chunk, when its header survived.
+    cut_span_ns: tuple[int, int] | None = None
 
     def __iter__(self) -> Iterator[CaptureMessage]:
         return iter(self.messages)
@@ -76,53 +100,121 @@ class Capture:
         return [m for m in self.messages if m.topic == name]
 
 
-def _count_partial_chunk(content: bytes) -> int | None:
-    """Complete message records inside the available part of a cut-off chunk."""
+def _chunk_span(body: bytes) -> tuple[int | None, int | None]:
+    if len(body) < 16:
+        return None, None
+    start, end = struct.unpack_from("<QQ", body, 0)
+    return start, end
+
+
+def _count_partial_chunk(content: bytes) -> int:
+    """Complete message records inside the available part of a cut-off chunk (zstd or plain).
+
+    At least 1: a chunk is only written with a message in it. (A zstd chunk of
+    a second is usually one zstd block, which decodes only whole.)
+    """
+    return max(1, _count_partial_records(content))
+
+
+def _count_partial_records(content: bytes) -> int:
     offset = _CHUNK_HEAD.size
     if len(content) < offset + 4:
         return 0
     (n,) = struct.unpack_from("<I", content, offset)
     compression = content[offset + 4 : offset + 4 + n]
-    offset += 4 + n + 8  # compression string, records length
-    if compression:
-        return None
-    count = 0
-    while offset + _RECORD_HEAD.size <= len(content):
-        opcode, length = _RECORD_HEAD.unpack_from(content, offset)
+    records = content[offset + 4 + n + 8 :]
+    if compression == b"zstd":
+        try:
+            records = zstandard.ZstdDecompressor().decompressobj().decompress(records)
+        except zstandard.ZstdError:
+            return 0
+    elif compression:
+        return 0
+    count, offset = 0, 0
+    while offset + _RECORD_HEAD.size <= len(records):
+        opcode, length = _RECORD_HEAD.unpack_from(records, offset)
         offset += _RECORD_HEAD.size + length
-        if offset > len(content):
+        if offset > len(records):
             break
         count += opcode == Opcode.MESSAGE
     return count
 
 
-class _State:
-    def __init__(self) -> None:
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, Channel] = {}
-        self.messages: list[CaptureMessage] = []
-        self.metadata: dict[str, Mapping[str, str]] = {}
-        self.problems: list[str] = []
-        self.chunks = 0
+@dataclass
+class _Walk:
+    """What one pass over the file found: record groups in file order, and the losses."""
 
-    def take(self, record: object) -> None:
-        if isinstance(record, Schema):
-            self.schemas[record.id] = record
-        elif isinstance(record, Channel):
-            self.channels[record.id] = record
-        elif isinstance(record, Metadata):
-            self.metadata[record.name] = MappingProxyType(dict(record.metadata))
-        elif isinstance(record, Message):
-            channel = self.channels.get(record.channel_id)
+    groups: list[list[McapRecord]] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    lost_chunks: list[LostChunk] = field(default_factory=list)
+    chunks: int = 0
+    complete: bool = False
+    end: int = len(MAGIC)
+    lost_messages: int = 0
+    cut_span_ns: tuple[int, int] | None = None
+
+
+def _walk(data: bytes) -> _Walk:
+    walk = _Walk()
+    offset = len(MAGIC)
+    while offset + _RECORD_HEAD.size <= len(data):
+        opcode, length = _RECORD_HEAD.unpack_from(data, offset)
+        end = offset + _RECORD_HEAD.size + length
+        if end > len(data):
+            if opcode == Opcode.CHUNK:
+                content = data[offset + _RECORD_HEAD.size :]
+                walk.lost_messages = _count_partial_chunk(content)
+                span = _chunk_span(content)
+                walk.cut_span_ns = span if span[0] is not None else None  # type: ignore[assignment]
+            break
+        body = data[offset + _RECORD_HEAD.size : end]
+        try:
+            if opcode == Opcode.CHUNK:
+                walk.groups.append(breakup_chunk(Chunk.read(ReadDataStream(io.BytesIO(body))), validate_crc=True))
+                walk.chunks += 1
+            elif opcode in _TOP_LEVEL:
+                reader = _TOP_LEVEL[opcode]
+                stream = ReadDataStream(io.BytesIO(body))
+                walk.groups.append([reader.read(stream, length) if opcode == Opcode.MESSAGE else reader.read(stream)])
+            elif opcode == Opcode.FOOTER:
+                walk.complete = True
+                offset = end
+                break
+        except _BAD_DATA as exc:
+            walk.problems.append(f"unreadable record (opcode {opcode:#x}) at byte {offset}: {exc}")
+            if opcode == Opcode.CHUNK:
+                walk.lost_chunks.append(LostChunk(offset, *_chunk_span(body), str(exc)))
+        offset = end
+    walk.end = offset
+    return walk
+
+
+def _decode(walk: _Walk) -> tuple[list[CaptureMessage], dict[int, Schema], dict[int, Channel], dict[str, Any]]:
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    metadata: dict[str, Mapping[str, str]] = {}
+    for group in walk.groups:
+        for record in group:
+            if isinstance(record, Schema):
+                schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                channels.setdefault(record.id, record)
+            elif isinstance(record, Metadata):
+                metadata[record.name] = MappingProxyType(dict(record.metadata))
+    messages: list[CaptureMessage] = []
+    for group in walk.groups:
+        for record in group:
+            if not isinstance(record, Message):
+                continue
+            channel = channels.get(record.channel_id)
             if channel is None or channel.message_encoding != "json":
-                self.problems.append(f"message on unknown or non-JSON channel {record.channel_id}")
-                return
+                walk.problems.append(f"message on unknown or non-JSON channel {record.channel_id}")
+                continue
             try:
-                message = json.loads(record.data)
+                messages.append(CaptureMessage(channel.topic, record.log_time, json.loads(record.data)))
             except ValueError as exc:
-                self.problems.append(f"bad JSON on {channel.topic} at {record.log_time}: {exc}")
-                return
-            self.messages.append(CaptureMessage(channel.topic, record.log_time, message))
+                walk.problems.append(f"bad JSON on {channel.topic} at {record.log_time}: {exc}")
+    return messages, schemas, channels, metadata
 
 
 def read_capture(path: str | Path) -> Capture:
@@ -134,54 +226,24 @@ def read_capture(path: str | Path) -> Capture:
         raise CaptureError(f"cannot read capture {path}: {exc}") from exc
     if not data.startswith(MAGIC):
         raise CaptureError(f"{path} is not an MCAP file (bad magic)")
-    state = _State()
-    offset, complete, lost_messages = len(MAGIC), False, 0
-    while offset < len(data):
-        if offset + _RECORD_HEAD.size > len(data):
-            break
-        opcode, length = _RECORD_HEAD.unpack_from(data, offset)
-        end = offset + _RECORD_HEAD.size + length
-        if end > len(data):
-            if opcode == Opcode.CHUNK:
-                lost_messages = _count_partial_chunk(data[offset + _RECORD_HEAD.size :])
-            break
-        stream = ReadDataStream(io.BytesIO(data[offset + _RECORD_HEAD.size : end]))
-        try:
-            if opcode == Opcode.CHUNK:
-                chunk = Chunk.read(stream)
-                for record in breakup_chunk(chunk, validate_crc=True):
-                    state.take(record)
-                state.chunks += 1
-            elif opcode == Opcode.MESSAGE:
-                state.take(Message.read(stream, length))
-            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
-                reader = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata}
-                state.take(reader[opcode].read(stream))
-            elif opcode == Opcode.FOOTER:
-                complete = True
-                offset = end
-                break
-        except (CRCValidationError, McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
-            state.problems.append(f"unreadable record (opcode {opcode:#x}) at byte {offset}: {exc}")
-        offset = end
-    lost_bytes = 0 if complete else len(data) - offset
-    schemas = {
-        ch.topic: (
-            state.schemas[ch.schema_id].name if ch.schema_id in state.schemas else "",
-            _schema_dict(state.schemas.get(ch.schema_id)),
-        )
-        for ch in state.channels.values()
+    walk = _walk(data)
+    messages, schemas, channels, metadata = _decode(walk)
+    topics = {
+        ch.topic: (schemas[ch.schema_id].name if ch.schema_id in schemas else "", _schema_dict(schemas.get(ch.schema_id)))
+        for ch in channels.values()
     }
     return Capture(
         path=path,
-        messages=tuple(state.messages),
-        schemas=MappingProxyType(schemas),
-        metadata=MappingProxyType(state.metadata),
-        complete=complete,
-        chunks=state.chunks,
-        lost_bytes=lost_bytes,
-        lost_messages=lost_messages if not complete else 0,
-        problems=tuple(state.problems),
+        messages=tuple(messages),
+        schemas=MappingProxyType(topics),
+        metadata=MappingProxyType(metadata),
+        complete=walk.complete,
+        chunks=walk.chunks,
+        lost_bytes=0 if walk.complete else len(data) - walk.end,
+        lost_messages=0 if walk.complete else walk.lost_messages,
+        problems=tuple(walk.problems),
+        lost_chunks=tuple(walk.lost_chunks),
+        cut_span_ns=None if walk.complete else walk.cut_span_ns,
     )
 
 

@@ -2,16 +2,23 @@
 
 ``write`` serialises the message in the caller's thread (so the caller may
 reuse its dict) and queues the bytes; a writer thread adds them to the MCAP
-chunk and closes the chunk — flushed and fsync'ed — once it spans
-``chunk_interval_s`` of log time or ``chunk_interval_s`` of wall time has
-passed, so a run that crashes or is killed loses about one second at most.
-Chunks are uncompressed: JPEG dominates the size, and a truncated chunk stays
-countable by the reader. Safe to call from several threads.
+chunk and closes the chunk — zstd-compressed, flushed and fsync'ed — once it
+spans ``chunk_interval_s`` of log time, ``chunk_interval_s`` of wall time has
+passed or it holds 4 MiB, so a run that crashes or is killed loses about one
+second at most. Every chunk starts with the schema and channel records of
+all topics registered so far, so each chunk decodes on its own: a damaged
+chunk loses only its own messages. Safe to call from several threads.
+
+When the file cannot be written (disk full, file-size limit, I/O error) the
+writer thread stops, keeps what is already in the file readable, logs one
+line, and the next ``write``/``register``/``close`` raises
+``CaptureWriteError`` (its ``stop`` says DISK_FULL or CAPTURE_ERROR);
+``failure`` shows it without raising, for a loop that polls.
 """
 
 from __future__ import annotations
 
-import base64
+import errno
 import json
 import logging
 import os
@@ -20,20 +27,28 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
+from mcap.records import Channel, Schema
 from mcap.writer import CompressionType, Writer
 
-from amos.capture.errors import CaptureError
-from amos.capture.schemas import COMPRESSED_IMAGE, TopicSpec
+from amos.capture.errors import CaptureError, CaptureWriteError
+from amos.capture.records import COMPRESSED_IMAGE, ImageRecord, Record, Time, TopicSpec
 
 log = logging.getLogger(__name__)
 
 #: Name of the metadata record that holds the run's metadata.
 METADATA_NAME = "amos"
-#: Chunk size limit; the time limit normally closes chunks first.
-_CHUNK_BYTES = 4 * 1024 * 1024
+#: A chunk is closed once it holds this many message bytes (the time limit normally comes first).
+CHUNK_BYTES = 4 * 1024 * 1024
+#: The mcap Writer never closes a chunk on its own: the recorder does, so each chunk
+#: can start with the schema and channel records.
+_NEVER = 1 << 62
+#: Chunk compression: zstd level 3 (the zstandard default) shrinks a run's capture about 6×.
+COMPRESSION = CompressionType.ZSTD
+#: errno values that mean "no room for the capture".
+_FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
 _STOP = object()
 
 
@@ -60,10 +75,18 @@ def encode_message(message: Mapping[str, Any]) -> bytes:
     return json.dumps(message, separators=(",", ":"), default=_to_json).encode()
 
 
+def _write_error(path: Path, exc: BaseException) -> CaptureWriteError:
+    full = isinstance(exc, OSError) and exc.errno in _FULL
+    what = "no space left for the capture" if full else "writing the capture failed"
+    return CaptureWriteError(f"{what} {path}: {exc}; the chunks written before stay readable",
+                             disk_full=full)
+
+
 class Recorder:
-    """Write an MCAP capture: ``register`` topics, ``write`` dicts, ``close`` (or use ``with``).
+    """Write an MCAP capture: ``register`` topics, ``write`` messages, ``close`` (or use ``with``).
 
     ``metadata`` (str → str) is stored as the metadata record named "amos".
+    compress: zstd chunks (default); False writes them uncompressed.
     """
 
     def __init__(
@@ -72,6 +95,7 @@ class Recorder:
         metadata: Mapping[str, str],
         *,
         chunk_interval_s: float = 1.0,
+        compress: bool = True,
     ) -> None:
         bad = {k: v for k, v in metadata.items() if not isinstance(k, str) or not isinstance(v, str)}
         if bad:
@@ -81,20 +105,29 @@ class Recorder:
             self._file = open(self.path, "wb")  # noqa: SIM115 - closed by the writer thread
         except OSError as exc:
             raise CaptureError(f"cannot create capture {self.path}: {exc}") from exc
-        self._writer = Writer(self._file, chunk_size=_CHUNK_BYTES, compression=CompressionType.NONE)
-        self._writer.start(profile="", library="amos")
-        self._writer.add_metadata(METADATA_NAME, dict(metadata))
+        self._writer = Writer(self._file, chunk_size=_NEVER,
+                              compression=COMPRESSION if compress else CompressionType.NONE)
+        self._builder = getattr(self._writer, "_Writer__chunk_builder", None)
+        if self._builder is None:
+            raise CaptureError("this mcap version's Writer has no chunk builder to repeat channels in")
         self._interval_ns = int(chunk_interval_s * 1e9)
         self._interval_s = chunk_interval_s
         self._topics: set[str] = set()
         self._lock = threading.Lock()
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
-        self._error: BaseException | None = None
+        self._error: CaptureWriteError | None = None
         self._closed = False
         self._accepted = 0
         self._messages = 0
         self._chunks = 0
         self._max_queue = 0
+        self._definitions: list[Schema | Channel] = []
+        try:
+            self._writer.start(profile="", library="amos")
+            self._writer.add_metadata(METADATA_NAME, dict(metadata))
+        except OSError as exc:
+            self._file_close()
+            raise _write_error(self.path, exc) from exc
         self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
         self._thread.start()
 
@@ -114,11 +147,13 @@ class Recorder:
         for topic, spec in topics.items():
             self.register(topic, spec.schema_name, spec.json_schema)
 
-    def write(self, topic: str, message: Mapping[str, Any], log_time_ns: int) -> None:
-        """Queue ``message`` on a registered topic at ``log_time_ns``."""
+    def write(self, topic: str, message: Mapping[str, Any] | Record, log_time_ns: int) -> None:
+        """Queue ``message`` (a dict or a Record) on a registered topic at ``log_time_ns``."""
         self._check()
         if topic not in self._topics:
             raise CaptureError(f"topic {topic} is not registered; call register() first")
+        if isinstance(message, Record):
+            message = message.to_message()
         try:
             data = encode_message(message)
         except (TypeError, ValueError) as exc:
@@ -127,29 +162,39 @@ class Recorder:
             self._accepted += 1
         self._queue.put(("msg", topic, data, int(log_time_ns)))
 
+    def ensure(self, topic: str, spec: TopicSpec) -> None:
+        """Register ``topic`` unless it is registered already."""
+        with self._lock:
+            new = topic not in self._topics
+        if new:
+            try:
+                self.register(topic, spec.schema_name, spec.json_schema)
+            except CaptureError:
+                if topic not in self._topics:
+                    raise
+
     def write_image(
         self, topic: str, jpeg: bytes, log_time_ns: int, frame_id: str = "camera"
     ) -> None:
         """Write a JPEG as ``foxglove.CompressedImage``, registering the topic on first use."""
-        with self._lock:
-            new = topic not in self._topics
-        if new:
-            self.register(topic, COMPRESSED_IMAGE.schema_name, COMPRESSED_IMAGE.json_schema)
-        sec, nsec = divmod(int(log_time_ns), 1_000_000_000)
-        self.write(
-            topic,
-            {
-                "timestamp": {"sec": sec, "nsec": nsec},
-                "frame_id": frame_id,
-                "data": base64.b64encode(jpeg).decode("ascii"),
-                "format": "jpeg",
-            },
-            log_time_ns,
-        )
+        self.ensure(topic, COMPRESSED_IMAGE)
+        self.write(topic, ImageRecord(Time.of_ns(log_time_ns), frame_id, jpeg, "jpeg"), log_time_ns)
+
+    def log_handler(self, log_time_ns: Callable[[], int] = time.time_ns, level: int = logging.INFO,
+                    name: str = "amos") -> logging.Handler:
+        """A logging.Handler that writes each record to /log (foxglove.Log); see CaptureLogHandler."""
+        from amos.capture.loghandler import CaptureLogHandler
+
+        return CaptureLogHandler(self, log_time_ns, level=level, name=name)
 
     @property
     def stats(self) -> RecorderStats:
         return RecorderStats(self._accepted, self._messages, self._chunks, self._max_queue)
+
+    @property
+    def failure(self) -> CaptureWriteError | None:
+        """Why the file could not be written (the writer thread stopped), or None."""
+        return self._error
 
     def close(self) -> None:
         """Write what is queued, the summary and the footer; idempotent."""
@@ -159,7 +204,7 @@ class Recorder:
         self._queue.put(_STOP)
         self._thread.join()
         if self._error is not None:
-            raise CaptureError(f"writing capture {self.path} failed: {self._error}") from self._error
+            raise self._error
 
     def __enter__(self) -> Recorder:
         return self
@@ -168,57 +213,80 @@ class Recorder:
         self.close()
 
     def _check(self) -> None:
+        if self._error is not None:
+            raise CaptureWriteError(str(self._error), disk_full=self._error.disk_full)
         if self._closed:
             raise CaptureError(f"capture {self.path} is closed")
-        if self._error is not None:
-            raise CaptureError(f"writing capture {self.path} failed: {self._error}")
 
     # -- writer thread -----------------------------------------------------------------------
 
     def _run(self) -> None:
+        try:
+            self._loop()
+            self._writer.finish()
+            self._file.flush()
+        except Exception as exc:  # reported to the caller by _check/close/failure
+            self._error = _write_error(self.path, exc)
+            log.error("%s", self._error)
+        finally:
+            self._file_close()
+
+    def _loop(self) -> None:
         channels: dict[str, int] = {}
         sequence: dict[str, int] = {}
         chunk_start: int | None = None
+        chunk_bytes = 0
         last_flush = time.monotonic()
-        try:
-            while True:
-                try:
-                    item = self._queue.get(timeout=self._interval_s / 4)
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None:
-                    self._max_queue = max(self._max_queue, self._queue.qsize() + 1)
-                    if item[0] == "topic":
-                        _, topic, schema_name, schema = item
-                        schema_id = self._writer.register_schema(schema_name, "jsonschema", schema)
-                        channels[topic] = self._writer.register_channel(topic, "json", schema_id)
-                        sequence[topic] = 0
-                        continue
-                    _, topic, data, log_time = item
-                    self._writer.add_message(
-                        channels[topic], log_time, data, log_time, sequence[topic]
-                    )
-                    sequence[topic] += 1
-                    self._messages += 1
-                    if chunk_start is None:
-                        chunk_start = log_time
-                if chunk_start is not None and (
-                    (item is not None and item[3] - chunk_start >= self._interval_ns)
-                    or time.monotonic() - last_flush >= self._interval_s
-                ):
-                    self._flush()
-                    chunk_start, last_flush = None, time.monotonic()
-            self._writer.finish()
-            self._chunks += chunk_start is not None
-        except BaseException as exc:  # reported to the caller by _check/close
-            log.error("capture writer failed: %s", exc)
-            self._error = exc
-        finally:
-            self._file.close()
+        while True:
+            try:
+                item = self._queue.get(timeout=self._interval_s / 4)
+            except queue.Empty:
+                item = None
+            if item is _STOP:
+                self._chunks += chunk_start is not None
+                return
+            if item is not None:
+                self._max_queue = max(self._max_queue, self._queue.qsize() + 1)
+                if item[0] == "topic":
+                    channels[item[1]] = self._add_topic(*item[1:])
+                    sequence[item[1]] = 0
+                    continue
+                _, topic, data, log_time = item
+                self._writer.add_message(channels[topic], log_time, data, log_time, sequence[topic])
+                sequence[topic] += 1
+                self._messages += 1
+                chunk_bytes += len(data)
+                if chunk_start is None:
+                    chunk_start = log_time
+            if chunk_start is not None and (
+                (item is not None and item[3] - chunk_start >= self._interval_ns)
+                or chunk_bytes >= CHUNK_BYTES
+                or time.monotonic() - last_flush >= self._interval_s
+            ):
+                self._flush()
+                chunk_start, chunk_bytes, last_flush = None, 0, time.monotonic()
+
+    def _add_topic(self, topic: str, schema_name: str, schema: bytes) -> int:
+        schema_id = self._writer.register_schema(schema_name, "jsonschema", schema)
+        channel_id = self._writer.register_channel(topic, "json", schema_id)
+        self._definitions += [Schema(id=schema_id, name=schema_name, encoding="jsonschema", data=schema),
+                              Channel(id=channel_id, topic=topic, message_encoding="json", schema_id=schema_id, metadata={})]
+        return channel_id
 
     def _flush(self) -> None:
         self._writer.flush()
         os.fsync(self._file.fileno())
         self._chunks += 1
+        for record in self._definitions:  # the next chunk starts with every definition
+            if isinstance(record, Schema):
+                self._builder.add_schema(record)
+            else:
+                self._builder.add_channel(record)
+
+    def _file_close(self) -> None:
+        try:
+            self._file.close()
+        except OSError as exc:  # buffered bytes that no longer fit: the file ends at its last flush
+            if self._error is None:
+                self._error = _write_error(self.path, exc)
+                log.error("%s", self._error)

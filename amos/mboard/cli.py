@@ -29,16 +29,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _read(args: argparse.Namespace) -> int:
+    from amos.capture import SensorsRecord
     from amos.mboard.link import MBoardLink
 
     with MBoardLink(args.port, timeout=args.timeout) as link:
-        for _ in range(args.count):
+        for i in range(args.count):
             r = link.read_sensors()
-            row = {
-                "foot": r.foot.tolist(), "ir": r.ir.tolist(), "ultrasonic": r.ultrasonic.tolist(),
-                "ldr": r.ldr.tolist(), "inclinometer": r.inclinometer.tolist(),
-                "current_A": r.current_A, "raw_hex": r.raw.tobytes().hex(),
-            }
+            # the capture's /mboard/sensors message (step: the reply's number here) plus the raw bytes
+            row = SensorsRecord.of(i, r).to_message() | {"raw_hex": r.raw.tobytes().hex()}
             if args.json:
                 print(json.dumps(row))
             else:

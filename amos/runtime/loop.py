@@ -29,10 +29,10 @@ import numpy as np
 
 import amos
 from amos.camera import CameraFrame, open_camera
-from amos.capture import TOPICS, Recorder
-from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller, ControlOutput
+from amos.capture import TOPICS, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord
+from amos.control import CONTROL_PERIOD_S, Controller
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
-from amos.mboard import MBoardError, MBoardLink, SensorReading
+from amos.mboard import MBoardError, MBoardLink
 from amos.runtime.classifier import Classifier, ProcessClassifier, VisionResult, VisionWorker
 from amos.runtime.clock import LockstepClock, RealtimeClock
 from amos.runtime.config import EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP, RunConfig, RunSummary
@@ -78,34 +78,6 @@ def run_metadata(config: RunConfig, table_source: str) -> dict[str, str]:
     }
     meta.update(config.metadata)
     return meta
-
-
-def _neurons(step: int, out: ControlOutput) -> dict[str, Any]:
-    return {
-        "step": step,
-        "c": out.c,
-        "walk": out.walk.name.lower(),
-        "cpg": out.cpg.tolist(),
-        "pcpg": out.pcpg.tolist(),
-        "psn": out.psn.tolist(),
-        "premotor": dataclasses.asdict(out.premotor),
-    }
-
-
-def _commands(step: int, out: ControlOutput) -> dict[str, Any]:
-    return {"step": step, "c": out.c, "commands": dict(zip(MOTOR_NAMES, out.commands.tolist()))}
-
-
-def _sensors(step: int, r: SensorReading) -> dict[str, Any]:
-    return {
-        "step": step,
-        "foot": r.foot.tolist(),
-        "ir": r.ir.tolist(),
-        "ultrasonic": r.ultrasonic.tolist(),
-        "ldr": r.ldr.tolist(),
-        "inclinometer": r.inclinometer.tolist(),
-        "current_A": float(r.current_A),
-    }
 
 
 class _Run:
@@ -264,8 +236,8 @@ class _Run:
             self.vision()
             self.controller.c = self.selector.c
             out = self.controller.step()
-            self.write("/control/neurons", _neurons(self.step, out))
-            self.write("/control/commands", _commands(self.step, out))
+            self.write("/control/neurons", NeuronsRecord.of(self.step, out).to_message())
+            self.write("/control/commands", CommandsRecord.of(self.step, out).to_message())
             try:
                 reading = self.link.exchange(out.commands)
             except MBoardError as exc:
@@ -283,7 +255,7 @@ class _Run:
             else:
                 self.watchdog.ok()
                 self.flush_bytes()
-                self.write("/mboard/sensors", _sensors(self.step, reading))
+                self.write("/mboard/sensors", SensorsRecord.of(self.step, reading).to_message())
             self.step += 1
 
     def stand(self) -> None:
