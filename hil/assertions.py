@@ -140,16 +140,23 @@ def _round(v: Any) -> Any:
 
 
 def outcome_of(summary: dict[str, Any]) -> str:
-    """The scenario outcome name (see hil.scenario.EXITS) of a run summary."""
-    code = summary.get("exit_code")
-    reason = str(summary.get("stop_reason", ""))
-    if code == 0:
-        return "ok"
-    if code == 2:
-        return "link-lost" if "link closed" in reason else "link-failures"
-    if code == 130:
-        return "interrupted"
-    return "error"
+    """The scenario outcome name (see hil.scenario.EXITS) of a run summary (its ``stop``).
+
+    A summary without ``stop`` (recorded before it existed) goes by its exit code alone.
+    """
+    from amos.capture import StopReason
+
+    try:
+        stop = StopReason(summary.get("stop"))
+    except ValueError:
+        return {0: "ok", 130: "interrupted"}.get(summary.get("exit_code"), "error")
+    return {
+        StopReason.COMPLETED: "ok",
+        StopReason.LINK_CLOSED: "link-lost",
+        StopReason.LINK_FAILURES: "link-failures",
+        StopReason.INTERRUPTED: "interrupted",
+        StopReason.SIGNAL: "interrupted",
+    }.get(stop, "error")
 
 
 def crossing_steps(x_m: np.ndarray, boundaries_m: Sequence[float]) -> list[int | None]:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from amos.capture import StopReason
 from amos.control import Walk
 from amos.runtime.errors import RunError
 
@@ -71,6 +72,8 @@ class RunSummary:
     """What a run did and why it ended; ``to_dict`` is the ``--json`` output.
 
     exit_code: 0 duration reached, 2 safety stop (link), 130 interrupted.
+    stop: why the run stopped (``StopReason``; "stop" in ``to_dict``);
+    stop_reason: the same in words, with detail.
     gait_switches: ``GaitDecision.to_dict()`` plus "step", in order.
     timing: real-time loop timing (``TimingStats.to_dict()``), None in lockstep.
     log_duration_s: steps × 0.0372 s in lockstep, the loop's wall time in real
@@ -78,6 +81,7 @@ class RunSummary:
     """
 
     exit_code: int
+    stop: StopReason
     stop_reason: str
     clock: str
     steps: int
@@ -100,6 +104,7 @@ class RunSummary:
 
     def to_dict(self) -> dict[str, Any]:
         out = dict(self.__dict__)
+        out["stop"] = self.stop.value
         out["gait_switches"] = list(self.gait_switches)
         out["warnings"] = list(self.warnings)
         return out

@@ -29,7 +29,7 @@ import numpy as np
 
 import amos
 from amos.camera import CameraFrame, open_camera
-from amos.capture import TOPICS, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord
+from amos.capture import TOPICS, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
 from amos.control import CONTROL_PERIOD_S, Controller
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
 from amos.mboard import MBoardError, MBoardLink
@@ -213,7 +213,7 @@ class _Run:
 
     # -- the loop ---------------------------------------------------------------------------
 
-    def loop(self) -> tuple[int, str]:
+    def loop(self) -> tuple[int, StopReason, str]:
         config = self.config
         n_steps = None if config.duration_s is None else max(1, round(config.duration_s / CONTROL_PERIOD_S))
         table = self.selector.table
@@ -228,9 +228,9 @@ class _Run:
         )
         while True:
             if self.stop.is_set():
-                return EXIT_INTERRUPTED, "interrupted"
+                return EXIT_INTERRUPTED, StopReason.INTERRUPTED, "interrupted"
             if n_steps is not None and self.step >= n_steps:
-                return EXIT_OK, f"duration reached ({n_steps} steps)"
+                return EXIT_OK, StopReason.COMPLETED, f"duration reached ({n_steps} steps)"
             self.clock.wait_for_step(self.step)
             self.t_ns = self.clock.log_time_ns(self.step)
             self.vision()
@@ -251,7 +251,7 @@ class _Run:
                 if reason is not None:
                     self.step += 1
                     self.event("safety", "error", f"safety stop: {reason}")
-                    return EXIT_SAFETY_STOP, f"safety stop: {reason}"
+                    return EXIT_SAFETY_STOP, self.watchdog.stop, f"safety stop: {reason}"
             else:
                 self.watchdog.ok()
                 self.flush_bytes()
@@ -302,6 +302,9 @@ def run_stack(
         if recorder is not None:
             recorder.register_all(TOPICS)
             run.recorder = recorder
+            handler = recorder.log_handler(lambda: run.clock.log_time_ns(run.step))  # the stack's log → /log
+            logging.getLogger("amos").addHandler(handler)
+            stack.callback(logging.getLogger("amos").removeHandler, handler)
         for problem in problems:
             run.event("run", "warning", problem)
         if config.camera is not None:
@@ -309,13 +312,14 @@ def run_stack(
             stack.callback(run.worker.stop)
         loop_started = time.perf_counter()
         try:
-            exit_code, reason = run.loop()
+            exit_code, stop_cause, reason = run.loop()
         finally:
             run.stand()
         loop_s = time.perf_counter() - loop_started
         timing = run.clock.timing()
         summary = RunSummary(
             exit_code=exit_code,
+            stop=stop_cause,
             stop_reason=reason,
             clock=config.clock,
             steps=run.step,

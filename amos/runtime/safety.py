@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from amos.capture import StopReason
 from amos.control.joints import JOINT_MAPS, MOTOR_KINDS
 from amos.mboard import LinkClosed, MBoardError
 
@@ -26,7 +27,8 @@ class LinkWatchdog:
     """Counts consecutive failed exchanges; says when the legs must stop.
 
     A closed port stops at once; timeouts and corrupt replies stop after
-    ``max_failures`` in a row. A good exchange resets the count.
+    ``max_failures`` in a row. A good exchange resets the count. ``stop`` is
+    the StopReason of the last stop ``failed`` asked for.
     """
 
     def __init__(self, max_failures: int = 3) -> None:
@@ -35,6 +37,7 @@ class LinkWatchdog:
         self.max_failures = max_failures
         self.consecutive = 0
         self.total = 0
+        self.stop: StopReason | None = None
 
     def ok(self) -> None:
         self.consecutive = 0
@@ -45,7 +48,9 @@ class LinkWatchdog:
         self.total += 1
         kind = type(error).__name__
         if isinstance(error, LinkClosed):
+            self.stop = StopReason.LINK_CLOSED
             return f"link closed ({kind}): {error}"
         if self.consecutive >= self.max_failures:
+            self.stop = StopReason.LINK_FAILURES
             return f"{self.consecutive} consecutive link failures, last {kind}: {error}"
         return None
