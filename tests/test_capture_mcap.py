@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import struct
 
 import numpy as np
 import pytest
@@ -79,7 +80,10 @@ def test_truncated_capture_reads_up_to_the_last_complete_chunk(tmp_path_factory,
     part = read_capture(cut_path)
     assert not part.complete
     assert part.messages == full.messages[: len(part.messages)]
-    assert 0 < part.lost_bytes <= size
+    if size in _record_ends(data):  # cut between two records: nothing is half-read
+        assert part.lost_bytes == 0
+    else:
+        assert 0 < part.lost_bytes <= size
     assert len(part.messages) + part.lost_messages <= len(full.messages)
     # What is lost beyond the cut is at most one chunk and its indexes (or the summary).
     with open(full_path, "rb") as f:
@@ -87,6 +91,30 @@ def test_truncated_capture_reads_up_to_the_last_complete_chunk(tmp_path_factory,
     largest = max(ci.chunk_length + ci.message_index_length for ci in summary.chunk_indexes)
     data_end = max(ci.chunk_start_offset + ci.chunk_length + ci.message_index_length for ci in summary.chunk_indexes)
     assert part.lost_bytes <= largest or size > data_end
+
+
+def _record_ends(data: bytes) -> set[int]:
+    """The offsets where one of the file's records ends (the magic and every top-level record)."""
+    ends, offset = {8}, 8
+    while offset + 9 <= len(data):
+        _, length = struct.unpack_from("<BQ", data, offset)
+        offset += 9 + length
+        ends.add(offset)
+    return ends
+
+
+def test_cut_on_a_record_boundary_loses_no_bytes_but_is_not_complete(tmp_path):
+    """The flaky draw's case (cut 0.9507 landed between two summary records): nothing half-read."""
+    path = tmp_path / "run.mcap"
+    _record(path, steps=200)
+    data = path.read_bytes()
+    full = read_capture(path)
+    for end in sorted(_record_ends(data))[1:-1:7]:
+        cut = tmp_path / "cut.mcap"
+        cut.write_bytes(data[:end])
+        part = read_capture(cut)
+        assert not part.complete and part.lost_bytes == 0 and part.lost_messages == 0
+        assert part.messages == full.messages[: len(part.messages)]
 
 
 def test_truncated_capture_loses_about_one_second(tmp_path):

@@ -124,7 +124,9 @@ def test_lockstep_run_without_camera_walks_with_the_default_gait(board, tmp_path
     assert counts["/control/commands"] == counts["/mboard/sensors"] == counts["/mboard/rx"] == 27
     assert counts["/mboard/tx"] == 28 and counts["/run/summary"] == 1
     times = [m.log_time_ns for m in cap.topic("/control/commands")]
-    assert times == [k * 37_200_000 for k in range(27)]
+    t0 = times[0]  # the run's wall-clock start: lockstep log times are anchored in the present
+    assert abs(t0 - time.time_ns()) < 600e9
+    assert times == [t0 + k * 37_200_000 for k in range(27)]
     tx = cap.topic("/mboard/tx")[3].message
     assert bytes.fromhex(tx["hex"]) == b.frames[3] + b"\x02\x00"
     summary_msg = cap.topic("/run/summary")[0].message

@@ -75,7 +75,8 @@ def test_sustained_terrain_switches_the_gait_and_one_wrong_frame_does_not(traine
     # The switch takes effect on the step whose classification triggered it.
     assert cs[:16] == [0.19] * 16 and cs[16:] == [0.06] * (27 - 16)
     images = cap.topic("/camera/image")
-    assert len(images) == 5 and images[0].log_time_ns == 0 and images[1].log_time_ns == 4 * 37_200_000
+    t0 = cap.topic("/control/commands")[0].log_time_ns  # step 0: the run's wall-clock start
+    assert len(images) == 5 and images[0].log_time_ns == t0 and images[1].log_time_ns == t0 + 4 * 37_200_000
     import base64
     assert base64.b64decode(images[2].message["data"]) == (folder / "002.jpg").read_bytes()
     decisions = [m.message for m in cap.topic("/gait/decision")]

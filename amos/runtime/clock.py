@@ -31,16 +31,24 @@ class TimingStats:
 
 
 class LockstepClock:
-    """Log time = step × period; never waits (the emulator advances one period per frame)."""
+    """Log time = the run's wall-clock start + step × period; never waits (the emulator paces it).
+
+    ``origin_ns`` (ns since the Unix epoch, taken at construction) anchors the
+    capture's log times in the present, so Foxglove shows the day of the run;
+    the simulated time is each message's step.
+    """
 
     lockstep = True
     name = "lockstep"
+
+    def __init__(self) -> None:
+        self.origin_ns = time.time_ns()
 
     def wait_for_step(self, step: int) -> None:
         """Return at once: lockstep steps are paced by the emulator's replies."""
 
     def log_time_ns(self, step: int) -> int:
-        return step * PERIOD_NS
+        return self.origin_ns + step * PERIOD_NS
 
     def timing(self) -> TimingStats | None:
         return None
