@@ -25,7 +25,7 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, McapRecord, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, ChunkIndex, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, breakup_chunk
 
 from amos.capture.errors import CaptureError
@@ -35,6 +35,9 @@ _RECORD_HEAD = struct.Struct("<BQ")
 # Chunk record fields before its records: start, end, uncompressed size, crc.
 _CHUNK_HEAD = struct.Struct("<QQQI")
 _TOP_LEVEL = {Opcode.MESSAGE: Message, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata}
+_SUMMARY = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.CHUNK_INDEX: ChunkIndex}
+# Footer record (opcode, length, summary start, summary offset start, crc) and the closing magic.
+_FOOTER = struct.Struct("<BQQQI")
 _BAD_DATA = (CRCValidationError, McapError, struct.error, UnicodeDecodeError, ValueError,
              zstandard.ZstdError, EOFError, RuntimeError)
 
@@ -144,7 +147,7 @@ def _count_partial_records(content: bytes) -> int:
 class _Walk:
     """What one pass over the file found: record groups in file order, and the losses."""
 
-    groups: list[list[McapRecord]] = field(default_factory=list)
+    groups: dict[int, list[McapRecord]] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
     lost_chunks: list[LostChunk] = field(default_factory=list)
     chunks: int = 0
@@ -170,12 +173,12 @@ def _walk(data: bytes) -> _Walk:
         body = data[offset + _RECORD_HEAD.size : end]
         try:
             if opcode == Opcode.CHUNK:
-                walk.groups.append(breakup_chunk(Chunk.read(ReadDataStream(io.BytesIO(body))), validate_crc=True))
+                walk.groups[offset] = _read_chunk(body)
                 walk.chunks += 1
             elif opcode in _TOP_LEVEL:
                 reader = _TOP_LEVEL[opcode]
                 stream = ReadDataStream(io.BytesIO(body))
-                walk.groups.append([reader.read(stream, length) if opcode == Opcode.MESSAGE else reader.read(stream)])
+                walk.groups[offset] = [reader.read(stream, length) if opcode == Opcode.MESSAGE else reader.read(stream)]
             elif opcode == Opcode.FOOTER:
                 walk.complete = True
                 offset = end
@@ -189,11 +192,70 @@ def _walk(data: bytes) -> _Walk:
     return walk
 
 
+def _read_chunk(body: bytes) -> list[McapRecord]:
+    return breakup_chunk(Chunk.read(ReadDataStream(io.BytesIO(body))), validate_crc=True)
+
+
+def _summary_section(data: bytes) -> list[McapRecord] | None:
+    """The summary section's schemas, channels and chunk indexes, if the footer at the end is intact."""
+    at = len(data) - len(MAGIC) - _FOOTER.size
+    if at < len(MAGIC) or not data.endswith(MAGIC):
+        return None
+    opcode, length, start, _, _ = _FOOTER.unpack_from(data, at)
+    if opcode != Opcode.FOOTER or length != _FOOTER.size - _RECORD_HEAD.size or not len(MAGIC) <= start <= at:
+        return None
+    records: list[McapRecord] = []
+    offset = start
+    while start and offset + _RECORD_HEAD.size <= at:
+        opcode, length = _RECORD_HEAD.unpack_from(data, offset)
+        end = offset + _RECORD_HEAD.size + length
+        if end > at:
+            break
+        if opcode in _SUMMARY:
+            try:
+                records.append(_SUMMARY[opcode].read(ReadDataStream(io.BytesIO(data[offset + _RECORD_HEAD.size : end]))))
+            except _BAD_DATA:
+                pass
+        offset = end
+    return records
+
+
+def _recover(data: bytes, walk: _Walk) -> None:
+    """Read the chunks the walk did not reach, at the offsets the summary's chunk indexes give.
+
+    A damaged record length ends the walk early; with the summary intact,
+    every chunk after it is still found, and the file counts as complete.
+    """
+    summary = _summary_section(data)
+    if summary is None:
+        return
+    walk.groups[len(data)] = [r for r in summary if isinstance(r, (Schema, Channel))]
+    lost = {c.offset for c in walk.lost_chunks}
+    for index in (r for r in summary if isinstance(r, ChunkIndex)):
+        offset = index.chunk_start_offset
+        if offset in walk.groups or offset in lost:
+            continue
+        try:
+            opcode, length = _RECORD_HEAD.unpack_from(data, offset)
+            end = offset + _RECORD_HEAD.size + length
+            if opcode != Opcode.CHUNK or end != offset + index.chunk_length:
+                raise ValueError(f"no chunk record of {index.chunk_length} bytes there")
+            walk.groups[offset] = _read_chunk(data[offset + _RECORD_HEAD.size : end])
+            walk.chunks += 1
+        except _BAD_DATA as exc:
+            walk.problems.append(f"unreadable chunk at byte {offset} (summary index): {exc}")
+            walk.lost_chunks.append(LostChunk(offset, index.message_start_time, index.message_end_time, str(exc)))
+    if not walk.complete:
+        walk.problems.append(f"damaged record at byte {walk.end}: the chunks after it were found by the summary")
+        walk.complete, walk.end, walk.lost_messages, walk.cut_span_ns = True, len(data), 0, None
+
+
 def _decode(walk: _Walk) -> tuple[list[CaptureMessage], dict[int, Schema], dict[int, Channel], dict[str, Any]]:
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     metadata: dict[str, Mapping[str, str]] = {}
-    for group in walk.groups:
+    groups = [walk.groups[k] for k in sorted(walk.groups)]  # file order
+    for group in groups:
         for record in group:
             if isinstance(record, Schema):
                 schemas.setdefault(record.id, record)
@@ -202,7 +264,7 @@ def _decode(walk: _Walk) -> tuple[list[CaptureMessage], dict[int, Schema], dict[
             elif isinstance(record, Metadata):
                 metadata[record.name] = MappingProxyType(dict(record.metadata))
     messages: list[CaptureMessage] = []
-    for group in walk.groups:
+    for group in groups:
         for record in group:
             if not isinstance(record, Message):
                 continue
@@ -227,6 +289,7 @@ def read_capture(path: str | Path) -> Capture:
     if not data.startswith(MAGIC):
         raise CaptureError(f"{path} is not an MCAP file (bad magic)")
     walk = _walk(data)
+    _recover(data, walk)
     messages, schemas, channels, metadata = _decode(walk)
     topics = {
         ch.topic: (schemas[ch.schema_id].name if ch.schema_id in schemas else "", _schema_dict(schemas.get(ch.schema_id)))
