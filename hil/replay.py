@@ -55,32 +55,26 @@ def scenario_of(capture: Any, override: Path | None = None) -> Any:
     )
 
 
-def observation_of(capture: Any) -> tuple[Any, dict[str, Any]]:
-    """(hil.assertions.Observation, run summary) rebuilt from a capture as the runner builds them."""
-    from amos.capture import run_record
-
-    from hil.runner import observation_from
-
-    run = run_record(capture)
-    return observation_from(run), dict(run.summary or {})
-
-
 def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None = None) -> tuple[Any, dict]:
     """Re-evaluate a capture: (hil.runner.BenchResult with run_dir the capture's folder, info).
 
-    info: "lost" (complete, lost_bytes, lost_messages of the capture) and
-    "recorded" (``recorded_verdict``: the live run's stored verdict, or None).
+    info: "lost" (complete, lost_bytes, lost_messages of the capture), "losses"
+    (``amos.capture.Losses.to_dict()``: unreadable chunks, the steps and seconds
+    whose records are gone) and "recorded" (``recorded_verdict``: the live run's stored verdict, or None).
 
     diagram: where to draw the gait diagram (None: the run's own gait.png if it
     is next to the capture, else none is drawn).
     """
+    from amos.capture import run_record
+
     from hil.assertions import evaluate
-    from hil.runner import BenchResult
+    from hil.runner import BenchResult, observation_from
 
     t0 = time.perf_counter()
     capture = open_capture(path)
     sc = scenario_of(capture, scenario)
-    obs, summary = observation_of(capture)
+    run = run_record(capture)
+    obs, summary = observation_from(run), dict(run.summary or {})
     if len(obs.foot) == 0:
         raise TriageError(f"{capture.path}: no control steps recorded, nothing to check")
     evaluation = evaluate(sc, obs)
@@ -100,6 +94,7 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
     info = {
         "lost": {"complete": capture.complete, "lost_bytes": capture.lost_bytes,
                  "lost_messages": capture.lost_messages},
+        "losses": run.losses.to_dict(),
         "recorded": recorded_verdict(capture, result),
     }
     return result, info
@@ -135,7 +130,7 @@ def _main(args: argparse.Namespace) -> int:
     from hil.runner import format_table
 
     result, info = replay(args.capture, args.scenario, args.diagram)
-    lost, recorded = info["lost"], info["recorded"]
+    lost, losses, recorded = info["lost"], info["losses"], info["recorded"]
     if args.json:
         print(json.dumps(result.to_dict() | {"replay": True} | info, indent=2))
     else:
@@ -143,6 +138,9 @@ def _main(args: argparse.Namespace) -> int:
         if not lost["complete"]:
             print(f"capture cut off: {lost['lost_bytes']} bytes lost"
                   + (f" (at least {lost['lost_messages']} messages)" if lost["lost_messages"] else ""))
+        if losses["lost_chunks"] or losses["lost_steps"]:
+            print(f"capture damaged: {len(losses['lost_chunks'])} unreadable chunk(s), {losses['lost_steps']} "
+                  f"steps ({losses['lost_s']:.2f} s) without records")
         if recorded is not None and recorded["differs"]:
             print(f"the live run's recorded verdict was {'PASSED' if recorded['passed'] else 'FAILED'}; "
                   f"the replay differs on: {', '.join(recorded['differs'])} "
