@@ -29,10 +29,10 @@ import numpy as np
 
 import amos
 from amos.camera import CameraFrame, open_camera
-from amos.capture import TOPICS, Recorder
-from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller, ControlOutput
+from amos.capture import TOPICS, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
+from amos.control import CONTROL_PERIOD_S, Controller
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
-from amos.mboard import MBoardError, MBoardLink, SensorReading
+from amos.mboard import MBoardError, MBoardLink
 from amos.runtime.classifier import Classifier, ProcessClassifier, VisionResult, VisionWorker
 from amos.runtime.clock import LockstepClock, RealtimeClock
 from amos.runtime.config import EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP, RunConfig, RunSummary
@@ -78,34 +78,6 @@ def run_metadata(config: RunConfig, table_source: str) -> dict[str, str]:
     }
     meta.update(config.metadata)
     return meta
-
-
-def _neurons(step: int, out: ControlOutput) -> dict[str, Any]:
-    return {
-        "step": step,
-        "c": out.c,
-        "walk": out.walk.name.lower(),
-        "cpg": out.cpg.tolist(),
-        "pcpg": out.pcpg.tolist(),
-        "psn": out.psn.tolist(),
-        "premotor": dataclasses.asdict(out.premotor),
-    }
-
-
-def _commands(step: int, out: ControlOutput) -> dict[str, Any]:
-    return {"step": step, "c": out.c, "commands": dict(zip(MOTOR_NAMES, out.commands.tolist()))}
-
-
-def _sensors(step: int, r: SensorReading) -> dict[str, Any]:
-    return {
-        "step": step,
-        "foot": r.foot.tolist(),
-        "ir": r.ir.tolist(),
-        "ultrasonic": r.ultrasonic.tolist(),
-        "ldr": r.ldr.tolist(),
-        "inclinometer": r.inclinometer.tolist(),
-        "current_A": float(r.current_A),
-    }
 
 
 class _Run:
@@ -241,7 +213,7 @@ class _Run:
 
     # -- the loop ---------------------------------------------------------------------------
 
-    def loop(self) -> tuple[int, str]:
+    def loop(self) -> tuple[int, StopReason, str]:
         config = self.config
         n_steps = None if config.duration_s is None else max(1, round(config.duration_s / CONTROL_PERIOD_S))
         table = self.selector.table
@@ -256,16 +228,16 @@ class _Run:
         )
         while True:
             if self.stop.is_set():
-                return EXIT_INTERRUPTED, "interrupted"
+                return EXIT_INTERRUPTED, StopReason.INTERRUPTED, "interrupted"
             if n_steps is not None and self.step >= n_steps:
-                return EXIT_OK, f"duration reached ({n_steps} steps)"
+                return EXIT_OK, StopReason.COMPLETED, f"duration reached ({n_steps} steps)"
             self.clock.wait_for_step(self.step)
             self.t_ns = self.clock.log_time_ns(self.step)
             self.vision()
             self.controller.c = self.selector.c
             out = self.controller.step()
-            self.write("/control/neurons", _neurons(self.step, out))
-            self.write("/control/commands", _commands(self.step, out))
+            self.write("/control/neurons", NeuronsRecord.of(self.step, out).to_message())
+            self.write("/control/commands", CommandsRecord.of(self.step, out).to_message())
             try:
                 reading = self.link.exchange(out.commands)
             except MBoardError as exc:
@@ -279,11 +251,11 @@ class _Run:
                 if reason is not None:
                     self.step += 1
                     self.event("safety", "error", f"safety stop: {reason}")
-                    return EXIT_SAFETY_STOP, f"safety stop: {reason}"
+                    return EXIT_SAFETY_STOP, self.watchdog.stop, f"safety stop: {reason}"
             else:
                 self.watchdog.ok()
                 self.flush_bytes()
-                self.write("/mboard/sensors", _sensors(self.step, reading))
+                self.write("/mboard/sensors", SensorsRecord.of(self.step, reading).to_message())
             self.step += 1
 
     def stand(self) -> None:
@@ -330,6 +302,9 @@ def run_stack(
         if recorder is not None:
             recorder.register_all(TOPICS)
             run.recorder = recorder
+            handler = recorder.log_handler(lambda: run.clock.log_time_ns(run.step))  # the stack's log → /log
+            logging.getLogger("amos").addHandler(handler)
+            stack.callback(logging.getLogger("amos").removeHandler, handler)
         for problem in problems:
             run.event("run", "warning", problem)
         if config.camera is not None:
@@ -337,13 +312,14 @@ def run_stack(
             stack.callback(run.worker.stop)
         loop_started = time.perf_counter()
         try:
-            exit_code, reason = run.loop()
+            exit_code, stop_cause, reason = run.loop()
         finally:
             run.stand()
         loop_s = time.perf_counter() - loop_started
         timing = run.clock.timing()
         summary = RunSummary(
             exit_code=exit_code,
+            stop=stop_cause,
             stop_reason=reason,
             clock=config.clock,
             steps=run.step,
