@@ -5,35 +5,31 @@ can; the loop polls the results and never waits. On request (lockstep): the
 loop asks for one frame every k steps and waits for its classification, so the
 classifier's rate is fixed in simulated time.
 
-A camera or classifier failure becomes a ``VisionResult`` with ``error`` set;
-the worker carries on with the next frame.
+A camera or classifier failure becomes a ``VisionResult`` with ``error`` set
+and ``kind`` saying what failed; the worker carries on with the next frame.
 
 A model file is classified in a child process (``ProcessClassifier``): a
 classifier in a thread of the loop's own process holds the GIL for most of
 each frame, and every time the loop comes back from a serial read it may wait
 for the GIL behind it, for as long as the OS leaves the classifier thread off
 the CPU (tens of ms on a busy machine). The worker thread then only moves
-frames and results.
+frames and results (``amos.runtime.classifier_process``).
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import queue
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Protocol
 
-import numpy as np
+from amos.camera import Camera, CameraError, CameraFrame
+from amos.runtime.classifier_process import ProcessClassifier
 
-from amos.camera import Camera, CameraFrame
-from amos.runtime.vision_server import FRAME_HEADER
+__all__ = ["Classifier", "ProcessClassifier", "VisionResult", "VisionWorker", "error_kind"]
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +50,8 @@ class VisionResult:
 
     frame: camera frame index (-1 if none was read); request_step: the step
     that asked for it (lockstep) or None; log_time_ns: when the frame was
-    taken on the run's clock; done_at: perf_counter when the result was ready.
+    taken on the run's clock; done_at: perf_counter when the result was ready;
+    kind: with ``error``, why the frame was dropped (``error_kind``).
     """
 
     frame: int
@@ -64,6 +61,15 @@ class VisionResult:
     classification: Any = None
     error: str | None = None
     ended: bool = False
+    kind: str | None = None
+
+
+def error_kind(exc: BaseException) -> str:
+    """A short reason for a dropped frame: the exception's ``kind``, "camera" or "classifier error"."""
+    kind = getattr(exc, "kind", None)
+    if isinstance(kind, str):
+        return kind
+    return "camera" if isinstance(exc, CameraError) else "classifier error"
 
 
 class VisionWorker:
@@ -162,75 +168,7 @@ class VisionWorker:
         except Exception as exc:  # any failure of camera or classifier: report, keep the gait
             log.warning("vision failed on frame %d: %s: %s", index, type(exc).__name__, exc)
             error = f"{type(exc).__name__}: {exc}"
-            return VisionResult(index, step, log_time, time.perf_counter(), error=error)
+            return VisionResult(index, step, log_time, time.perf_counter(), error=error, kind=error_kind(exc))
         return VisionResult(index, step, log_time, time.perf_counter(), classification)
 
 
-# Not "-m amos.runtime.vision_server": this package imports that module already.
-_CHILD = "import sys; from amos.runtime.vision_server import main; sys.exit(main(sys.argv[1]))"
-
-
-class ProcessClassifier:
-    """A model file classified in a child process (``amos.runtime.vision_server``).
-
-    ``classify`` blocks the calling (worker) thread only: the frame goes to
-    the child's stdin as a header and raw bytes, the answer comes back as one
-    JSON line and is returned as an ``amos.vision.Classification``.
-    """
-
-    def __init__(self, model_path: Path, start_timeout_s: float = 120.0) -> None:
-        from amos.vision import VisionError
-
-        self._process = subprocess.Popen(
-            [sys.executable, "-c", _CHILD, str(model_path)],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-        )
-        ready = threading.Timer(start_timeout_s, self._process.kill)
-        ready.start()
-        try:
-            answer = self._read()
-        finally:
-            ready.cancel()
-        if answer.get("ready") is not True:
-            self.close()
-            reason = answer.get("error", f"it exited with code {self._process.poll()}")
-            raise VisionError(f"cannot load terrain model {model_path} in the classifier process: {reason}")
-
-    def _read(self) -> dict[str, Any]:
-        line = self._process.stdout.readline()
-        if not line:
-            return {}
-        return json.loads(line)
-
-    def classify(self, frame_bgr: np.ndarray) -> Any:
-        from amos.vision import Classification, VisionError
-
-        frame = np.ascontiguousarray(frame_bgr, dtype=np.uint8)
-        if frame.ndim == 2:
-            frame = frame[:, :, None]
-        try:
-            self._process.stdin.write(FRAME_HEADER.pack(*frame.shape) + frame.tobytes())
-            self._process.stdin.flush()
-            answer = self._read()
-        except (OSError, ValueError) as exc:
-            answer, problem = {}, f": {type(exc).__name__}: {exc}"
-        else:
-            problem = ""
-        if "result" in answer:
-            return Classification(**answer["result"])
-        if not answer:
-            raise VisionError(f"the classifier process died (exit code {self._process.poll()}){problem}")
-        raise VisionError(answer["error"])
-
-    def close(self) -> None:
-        for stream in (self._process.stdin, self._process.stdout):
-            try:
-                stream.close()
-            except OSError:
-                pass
-        try:
-            self._process.wait(2.0)
-        except subprocess.TimeoutExpired:
-            self._process.kill()
-            self._process.wait()

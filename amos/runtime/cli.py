@@ -2,17 +2,19 @@
 
 Exit codes: 0 the duration was reached; 1 something could not be opened
 (one line on stderr); 2 safety stop — the link timed out, kept replying
-corrupt bytes or went away (the reason is on stderr); 130 SIGINT (Ctrl-C):
-the loop stops cleanly, sends the standing posture and closes the capture.
+corrupt bytes or went away (the reason is on stderr); 4 the capture could not
+be written, e.g. the disk is full (the legs stand, the file so far stays
+readable; the reason is on stderr); 128 + N stopped by signal N: 130 SIGINT
+(Ctrl-C), 143 SIGTERM, 129 SIGHUP, 131 SIGQUIT — the loop stops cleanly,
+sends the standing posture and closes the capture; a second signal does not
+cut that short.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
-import threading
 from pathlib import Path
 
 
@@ -53,8 +55,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from amos.control import Walk
-    from amos.runtime.config import RunConfig
+    from amos.runtime.config import EXIT_CAPTURE_FAILED, EXIT_SAFETY_STOP, RunConfig
     from amos.runtime.loop import run_stack
+    from amos.runtime.signals import stop_on_signals
 
     config = RunConfig(
         port=args.port,
@@ -74,12 +77,8 @@ def _run(args: argparse.Namespace) -> int:
         rt_priority=args.rt_priority,
         scenario=args.scenario,
     )
-    stop = threading.Event()
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
-    try:
+    with stop_on_signals() as stop:
         summary = run_stack(config, stop=stop)
-    finally:
-        signal.signal(signal.SIGINT, previous)
     if args.json:
         print(json.dumps(summary.to_dict(), indent=2))
     else:
@@ -88,6 +87,6 @@ def _run(args: argparse.Namespace) -> int:
             f"gait {summary.gait} (c={summary.c:g}, {summary.group}), "
             f"{len(summary.gait_switches)} switch(es), {summary.classifications} classification(s)"
         )
-    if summary.exit_code == 2:
+    if summary.exit_code in (EXIT_SAFETY_STOP, EXIT_CAPTURE_FAILED):
         print(f"amos: {summary.stop_reason}", file=sys.stderr)
     return summary.exit_code

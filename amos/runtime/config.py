@@ -15,7 +15,18 @@ CLOCKS = ("realtime", "lockstep")
 #: Exit codes of ``amos run`` (and ``RunSummary.exit_code``).
 EXIT_OK = 0
 EXIT_SAFETY_STOP = 2
-EXIT_INTERRUPTED = 130
+#: The capture could not be written (e.g. the disk is full): the legs stood, the file so far is readable.
+EXIT_CAPTURE_FAILED = 4
+#: Stopped by a signal: 128 + its number (SIGHUP 129, SIGINT 130, SIGQUIT 131, SIGTERM 143).
+EXIT_SIGNAL_BASE = 128
+EXIT_INTERRUPTED = EXIT_SIGNAL_BASE + 2
+
+#: Upper limits of the run's settings: beyond them a value is a typo, and some
+#: (a timeout of 1e12 s) overflow the OS calls they reach.
+MAX_DURATION_S = 30 * 24 * 3600.0
+MAX_LINK_TIMEOUT_S = 10.0
+MAX_CLASSIFIER_TIMEOUT_S = 3600.0
+MAX_COUNT = 100_000
 
 
 @dataclass(frozen=True)
@@ -52,25 +63,41 @@ class RunConfig:
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
             raise RunError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
-        if self.frame_every < 1:
-            raise RunError(f"--frame-every must be ≥ 1, got {self.frame_every}")
-        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise RunError(f"--duration must be a positive number of seconds, got {self.duration_s}")
+        if not self.port:
+            raise RunError("--port must name a device, pty path or pyserial URL")
+        if self.duration_s is not None:
+            _check_range("--duration", self.duration_s, 0.0, MAX_DURATION_S, "seconds")
+        _check_range("--link-timeout", self.link_timeout_s, 0.0, MAX_LINK_TIMEOUT_S, "seconds")
+        _check_range("--classifier-timeout", self.classifier_timeout_s, 0.0, MAX_CLASSIFIER_TIMEOUT_S, "seconds")
+        if not 0.0 <= self.confidence_threshold <= 1.0:
+            raise RunError(f"--confidence must be in 0..1, got {self.confidence_threshold}")
+        for flag, value in (("--frame-every", self.frame_every), ("--hysteresis", self.hysteresis_frames),
+                            ("--max-link-failures", self.max_link_failures)):
+            if not 1 <= value <= MAX_COUNT:
+                raise RunError(f"{flag} must be in 1..{MAX_COUNT}, got {value}")
         if self.model is not None and self.camera is None:
             raise RunError("--model needs --camera: there is nothing to classify")
-        if self.max_link_failures < 1:
-            raise RunError(f"max_link_failures must be ≥ 1, got {self.max_link_failures}")
         if not 0 <= self.rt_priority <= 99:
             raise RunError(f"rt_priority must be in 0..99, got {self.rt_priority}")
-        if not self.classifier_timeout_s > 0 or not self.link_timeout_s > 0:
-            raise RunError("timeouts must be positive")
+
+
+def _check_range(flag: str, value: float, low: float, high: float, unit: str) -> None:
+    """``low < value ≤ high``, finite (NaN fails too), or a RunError naming the flag."""
+    if not (math.isfinite(value) and low < value <= high):
+        raise RunError(f"{flag} must be a number of {unit} above {low:g} and at most {high:g}, got {value}")
 
 
 @dataclass(frozen=True)
 class RunSummary:
     """What a run did and why it ended; ``to_dict`` is the ``--json`` output.
 
-    exit_code: 0 duration reached, 2 safety stop (link), 130 interrupted.
+    exit_code: 0 duration reached, 2 safety stop (link), 4 capture failed,
+    128 + N stopped by signal N (130 SIGINT); signal: that signal's name.
+    vision_dropped: frames dropped, by reason (camera, frame too large, bad
+    frame, classifier died, classifier down, classifier error).
+    classifier_deaths: each death of the classifier process with its cause
+    (exit code or signal, stderr tail); classifier_restarts: restarts that worked.
+    capture_error: why the capture could not be written, None if it could.
     gait_switches: ``GaitDecision.to_dict()`` plus "step", in order.
     timing: real-time loop timing (``TimingStats.to_dict()``), None in lockstep.
     log_duration_s: steps × 0.0372 s in lockstep, the loop's wall time in real
@@ -97,9 +124,15 @@ class RunSummary:
     capture: str | None
     capture_messages: int
     warnings: tuple[str, ...]
+    signal: str | None = None
+    vision_dropped: dict[str, int] = field(default_factory=dict)
+    classifier_restarts: int = 0
+    classifier_deaths: tuple[str, ...] = ()
+    capture_error: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out = dict(self.__dict__)
-        out["gait_switches"] = list(self.gait_switches)
-        out["warnings"] = list(self.warnings)
+        for name in ("gait_switches", "warnings", "classifier_deaths"):
+            out[name] = list(out[name])
+        out["vision_dropped"] = dict(self.vision_dropped)
         return out

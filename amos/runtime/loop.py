@@ -6,11 +6,15 @@ are ready (lockstep: ask for a frame every k steps and wait for it), let the
 selector switch the gait, step the controller, exchange one motor frame and
 one sensor reply with the board, record it all.
 
-Stops: the duration is reached (exit 0); ``stop`` is set, e.g. by SIGINT
-(130); the link fails — a closed port at once, timeouts or corrupt replies
-after ``max_link_failures`` in a row (2). Whatever the reason, one standing
-posture is sent if the port still takes it, then nothing more. Vision
-failures never stop the legs: the last gait is kept and reported.
+The loop is ``control_step(parts, step)`` over ``RunParts``, the run's
+opened pieces; the step number is the only thing the loop itself carries.
+
+Stops: the duration is reached (exit 0); ``stop`` is set, e.g. by a signal
+(128 + its number, 130 for SIGINT); the link fails — a closed port at once,
+timeouts or corrupt replies after ``max_link_failures`` in a row (2); the
+capture cannot be written, e.g. the disk is full (4). Whatever the reason,
+one standing posture is sent if the port still takes it, then nothing more.
+Vision failures never stop the legs: the last gait is kept and reported.
 """
 
 from __future__ import annotations
@@ -20,29 +24,41 @@ import dataclasses
 import hashlib
 import logging
 import platform
+import signal
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import amos
-from amos.camera import CameraFrame, open_camera
-from amos.capture import TOPICS, Recorder
+from amos.camera import open_camera
+from amos.capture import CaptureError, Recorder
 from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller, ControlOutput
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
 from amos.mboard import MBoardError, MBoardLink, SensorReading
-from amos.runtime.classifier import Classifier, ProcessClassifier, VisionResult, VisionWorker
+from amos.runtime.classifier import Classifier, ProcessClassifier, VisionWorker
 from amos.runtime.clock import LockstepClock, RealtimeClock
-from amos.runtime.config import EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP, RunConfig, RunSummary
+from amos.runtime.config import (
+    EXIT_CAPTURE_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_SAFETY_STOP,
+    EXIT_SIGNAL_BASE,
+    RunConfig,
+    RunSummary,
+)
+from amos.runtime.recording import MAX_WARNINGS, RunRecorder
 from amos.runtime.safety import LinkWatchdog, standing_posture
 from amos.runtime.sched import loop_scheduling
+from amos.runtime.signals import signal_of
+from amos.runtime.vision_feed import VisionFeed
 
 log = logging.getLogger(__name__)
 
-#: At most this many distinct warnings are kept in the summary (all go to /run/events).
-MAX_WARNINGS = 20
+__all__ = ["MAX_WARNINGS", "RunParts", "Stop", "control_step", "run_metadata", "run_stack"]
 
 
 def _file_digest(path: Path) -> str:
@@ -108,192 +124,186 @@ def _sensors(step: int, r: SensorReading) -> dict[str, Any]:
     }
 
 
-class _Run:
-    """State of one run; ``run_stack`` builds it, runs ``loop`` and returns ``summary``."""
+@dataclass(frozen=True)
+class Stop:
+    """Why the loop ended: exit code, reason for the summary, the signal's name if one."""
 
-    def __init__(self, config: RunConfig, selector: GaitSelector, stop: threading.Event) -> None:
-        self.config = config
-        self.selector = selector
-        self.recorder: Recorder | None = None
-        self.stop = stop
-        self.clock = LockstepClock() if config.clock == "lockstep" else RealtimeClock()
-        self.controller = Controller(c=selector.c, walk=config.walk)
-        self.watchdog = LinkWatchdog(config.max_link_failures)
-        self.link: MBoardLink | None = None
-        self.worker: VisionWorker | None = None
-        self.step = 0
-        self.t_ns = 0
-        self.tx = bytearray()
-        self.rx = bytearray()
-        self.switches: list[dict[str, Any]] = []
-        self.warnings: list[str] = []
-        self.frames = 0
-        self.classifications = 0
-        self.vision_errors = 0
-        self.vision_problem: str | None = None
-        self.camera_ended = False
-        self.pending = False
-        self.silent = False
-        self.last_result = time.perf_counter()
+    exit_code: int
+    reason: str
+    signal: str | None = None
 
-    # -- recording -------------------------------------------------------------------------
 
-    def write(self, topic: str, message: dict[str, Any], t_ns: int | None = None) -> None:
-        if self.recorder is not None:
-            self.recorder.write(topic, message, self.t_ns if t_ns is None else t_ns)
+@dataclass(frozen=True)
+class RunParts:
+    """A run's opened pieces; ``control_step`` steps them, the loop only counts steps."""
 
-    def event(self, source: str, level: str, message: str) -> None:
-        getattr(log, level)("%s: %s", source, message)
-        if level != "info" and len(self.warnings) < MAX_WARNINGS and message not in self.warnings:
-            self.warnings.append(message)
-        self.write("/run/events", {"step": self.step, "source": source, "level": level, "message": message})
+    config: RunConfig
+    clock: LockstepClock | RealtimeClock
+    controller: Controller
+    selector: GaitSelector
+    watchdog: LinkWatchdog
+    link: MBoardLink
+    rec: RunRecorder
+    vision: VisionFeed
+    stop: threading.Event
 
-    def on_bytes(self, direction: str, data: bytes) -> None:
-        (self.tx if direction == "tx" else self.rx).extend(data)
 
-    def flush_bytes(self) -> None:
-        for topic, buf in (("/mboard/tx", self.tx), ("/mboard/rx", self.rx)):
-            if buf:
-                self.write(topic, {"step": self.step, "length": len(buf), "hex": buf.hex()})
-                buf.clear()
+def interrupted(stop: threading.Event) -> Stop:
+    """The stop for a set ``stop`` flag: by signal N exit 128 + N, else as SIGINT."""
+    signum = signal_of(stop)
+    if signum is None or signum == signal.SIGINT:
+        return Stop(EXIT_INTERRUPTED, "interrupted", signal.SIGINT.name if signum else None)
+    name = signal.Signals(signum).name
+    return Stop(EXIT_SIGNAL_BASE + signum, f"stopped by {name}", name)
 
-    def on_frame(self, frame: CameraFrame, log_time_ns: int) -> None:
-        """Called in the vision worker for every frame read."""
-        if self.recorder is not None:
-            self.recorder.write_image("/camera/image", frame.jpeg_bytes(), log_time_ns)
 
-    # -- vision ------------------------------------------------------------------------------
+def pending_stop(parts: RunParts, step: int, n_steps: int | None) -> Stop | None:
+    """A reason to end before ``step``: capture failed, stop flag set, duration reached."""
+    if parts.rec.failed is not None:
+        return Stop(EXIT_CAPTURE_FAILED, f"capture failed: {parts.rec.failed}")
+    if parts.stop.is_set():
+        return interrupted(parts.stop)
+    if n_steps is not None and step >= n_steps:
+        return Stop(EXIT_OK, f"duration reached ({n_steps} steps)")
+    return None
 
-    def start_vision(self, classifier: Classifier | None) -> None:
-        camera = open_camera(self.config.camera)
-        self.worker = VisionWorker(
-            camera,
-            classifier,
-            free_running=not self.clock.lockstep,
-            log_time_ns=lambda: self.clock.log_time_ns(self.step),
-            on_frame=self.on_frame,
-        )
-        self.worker.start()
-        self.last_result = time.perf_counter()
 
-    def vision(self) -> None:
-        if self.worker is None:
-            return
-        results = self.worker.poll()
-        if self.clock.lockstep:
-            if results:
-                self.pending = False
-            if self.step % self.config.frame_every == 0 and not (self.pending or self.camera_ended):
-                self.worker.request(self.step, self.t_ns)
-                result = self.worker.wait(self.config.classifier_timeout_s, self.stop)
-                self.pending = result is None
-                results += [result] if result is not None else []
-        for result in results:
-            self.take(result)
-        waited = time.perf_counter() - self.last_result
-        if not self.silent and not self.camera_ended and waited > self.config.classifier_timeout_s:
-            self.silent = True
-            self.vision_problem = f"no classification for {waited:.1f} s"
-            self.event("vision", "warning", f"classifier silent for {waited:.1f} s; keeping gait {self.selector.gait} (c={self.selector.c:g})")
+def control_step(parts: RunParts, step: int) -> Stop | None:
+    """One step: wait for its start, vision, controller, one exchange, all recorded."""
+    parts.clock.wait_for_step(step)
+    parts.rec.at(step, parts.clock.log_time_ns(step))
+    parts.vision.poll(step, parts.stop)
+    parts.controller.c = parts.selector.c
+    out = parts.controller.step()
+    rec = parts.rec
+    rec.write("/control/neurons", _neurons(step, out))
+    rec.write("/control/commands", _commands(step, out))
+    try:
+        reading = parts.link.exchange(out.commands)
+    except MBoardError as exc:
+        return _link_failed(parts, step, exc)
+    parts.watchdog.ok()
+    rec.flush_bytes()
+    rec.write("/mboard/sensors", _sensors(step, reading))
+    return None
 
-    def take(self, result: VisionResult) -> None:
-        self.last_result = time.perf_counter()
-        if self.silent:
-            self.silent = False
-            self.event("vision", "info", "classifier answers again")
-        if result.ended:
-            self.camera_ended = True
-            self.event("camera", "warning", f"camera ended after {self.frames} frame(s); keeping gait {self.selector.gait} (c={self.selector.c:g})")
-            return
-        self.frames = max(self.frames, result.frame + 1)
-        if result.error is not None:
-            self.vision_errors += 1
-            self.vision_problem = result.error
-            self.event("vision", "warning", f"frame {result.frame}: {result.error}; keeping gait {self.selector.gait} (c={self.selector.c:g})")
-            return
-        cls = result.classification
-        if cls is None:
-            return
-        self.classifications += 1
-        self.write(
-            "/vision/classification",
-            {
-                "step": self.step,
-                "frame": result.frame,
-                "terrain": cls.terrain,
-                "group": cls.group,
-                "confidence": float(cls.confidence),
-                "latency_ms": float(cls.latency_ms),
-                "probabilities": {k: float(v) for k, v in cls.probabilities.items()},
-            },
-            result.log_time_ns,
-        )
-        decision = self.selector.update(cls)
-        if decision is not None:
-            self.switch(decision, result)
 
-    def switch(self, decision: GaitDecision, result: VisionResult) -> None:
-        """Record a switch; the summary also gets how long the result waited to be applied."""
-        record = decision.to_dict() | {"step": self.step}
-        self.write("/gait/decision", record)
-        age_ms = (time.perf_counter() - result.done_at) * 1e3
-        self.switches.append(record | {"frame": result.frame, "result_age_ms": age_ms})
+def _link_failed(parts: RunParts, step: int, exc: MBoardError) -> Stop | None:
+    rec = parts.rec
+    rec.flush_bytes()
+    reason = parts.watchdog.failed(exc)
+    rec.write(
+        "/mboard/errors",
+        {"step": step, "kind": type(exc).__name__, "message": str(exc), "consecutive": parts.watchdog.consecutive},
+    )
+    rec.event("link", "warning", f"step {step}: {type(exc).__name__}: {exc}")
+    if reason is None:
+        return None
+    rec.at(step + 1, rec.t_ns)
+    rec.event("safety", "error", f"safety stop: {reason}")
+    return Stop(EXIT_SAFETY_STOP, f"safety stop: {reason}")
 
-    # -- the loop ---------------------------------------------------------------------------
 
-    def loop(self) -> tuple[int, str]:
-        config = self.config
-        n_steps = None if config.duration_s is None else max(1, round(config.duration_s / CONTROL_PERIOD_S))
-        table = self.selector.table
-        self.write(
-            "/gait/decision",
-            GaitDecision(
-                table.default_group, table.default_group, table.default_c, table.default_c,
-                self.selector.gait, "", 0.0, 0, f"start: default group {table.default_group} of {table.source}",
-            ).to_dict()
-            | {"step": 0},
-            self.clock.log_time_ns(0),
-        )
-        while True:
-            if self.stop.is_set():
-                return EXIT_INTERRUPTED, "interrupted"
-            if n_steps is not None and self.step >= n_steps:
-                return EXIT_OK, f"duration reached ({n_steps} steps)"
-            self.clock.wait_for_step(self.step)
-            self.t_ns = self.clock.log_time_ns(self.step)
-            self.vision()
-            self.controller.c = self.selector.c
-            out = self.controller.step()
-            self.write("/control/neurons", _neurons(self.step, out))
-            self.write("/control/commands", _commands(self.step, out))
-            try:
-                reading = self.link.exchange(out.commands)
-            except MBoardError as exc:
-                self.flush_bytes()
-                reason = self.watchdog.failed(exc)
-                self.write(
-                    "/mboard/errors",
-                    {"step": self.step, "kind": type(exc).__name__, "message": str(exc), "consecutive": self.watchdog.consecutive},
-                )
-                self.event("link", "warning", f"step {self.step}: {type(exc).__name__}: {exc}")
-                if reason is not None:
-                    self.step += 1
-                    self.event("safety", "error", f"safety stop: {reason}")
-                    return EXIT_SAFETY_STOP, f"safety stop: {reason}"
-            else:
-                self.watchdog.ok()
-                self.flush_bytes()
-                self.write("/mboard/sensors", _sensors(self.step, reading))
-            self.step += 1
+def run_loop(parts: RunParts) -> tuple[Stop, int]:
+    """Step until a stop; returns it and the number of steps taken."""
+    config = parts.config
+    n_steps = None if config.duration_s is None else max(1, round(config.duration_s / CONTROL_PERIOD_S))
+    table = parts.selector.table
+    parts.rec.write(
+        "/gait/decision",
+        GaitDecision(
+            table.default_group, table.default_group, table.default_c, table.default_c,
+            parts.selector.gait, "", 0.0, 0, f"start: default group {table.default_group} of {table.source}",
+        ).to_dict()
+        | {"step": 0},
+        parts.clock.log_time_ns(0),
+    )
+    step = 0
+    while (stop := pending_stop(parts, step, n_steps)) is None:
+        stop = control_step(parts, step)
+        step += 1
+        if stop is not None:
+            break
+    return stop, step
 
-    def stand(self) -> None:
-        """Send the standing posture once, if the port still takes it."""
-        try:
-            self.link.write_motors(standing_posture())
-            self.event("safety", "info", "standing posture sent; no more motor frames")
-        except MBoardError as exc:
-            self.event("safety", "error", f"could not send the standing posture: {type(exc).__name__}: {exc}")
-        self.flush_bytes()
+
+def stand(parts: RunParts, steps: int) -> None:
+    """Send the standing posture once, if the port still takes it."""
+    rec = parts.rec
+    rec.at(steps, rec.t_ns)
+    try:
+        parts.link.write_motors(standing_posture())
+        rec.event("safety", "info", "standing posture sent; no more motor frames")
+    except MBoardError as exc:
+        rec.event("safety", "error", f"could not send the standing posture: {type(exc).__name__}: {exc}")
+    rec.flush_bytes()
+
+
+def _start_vision(parts: RunParts, classifier: Classifier | None) -> VisionWorker:
+    clock, rec = parts.clock, parts.rec
+    worker = VisionWorker(
+        open_camera(parts.config.camera),
+        classifier,
+        free_running=not clock.lockstep,
+        log_time_ns=lambda: clock.log_time_ns(rec.step),
+        on_frame=rec.on_frame,
+    )
+    parts.vision.worker = worker
+    worker.start()
+    parts.vision.tally.last_result = time.perf_counter()
+    return worker
+
+
+def _summary(parts: RunParts, stop: Stop, steps: int, times: tuple[float, float],
+             classifier: Classifier | None) -> RunSummary:
+    """The run's summary; ``times`` are perf_counter at the call's and the loop's start."""
+    started, loop_started = times
+    config, clock, tally, capture = parts.config, parts.clock, parts.vision.tally, parts.rec.capture
+    timing = clock.timing()
+    return RunSummary(
+        exit_code=stop.exit_code,
+        stop_reason=stop.reason,
+        clock=config.clock,
+        steps=steps,
+        log_duration_s=steps * CONTROL_PERIOD_S if clock.lockstep else time.perf_counter() - loop_started,
+        wall_s=time.perf_counter() - started,
+        c=parts.selector.c,
+        group=parts.selector.group,
+        gait=parts.selector.gait,
+        gait_switches=tuple(tally.switches),
+        camera_frames=tally.frames,
+        classifications=tally.classifications,
+        vision_errors=tally.errors,
+        vision_problem=tally.problem,
+        link_failures=parts.watchdog.total,
+        link=dataclasses.asdict(parts.link.counters),
+        timing=timing.to_dict() if timing else None,
+        capture=str(capture.path) if capture is not None else None,
+        capture_messages=parts.rec.messages() + 1 if capture is not None else 0,  # + summary
+        warnings=tuple(parts.rec.warnings),
+        signal=stop.signal,
+        vision_dropped=dict(tally.dropped),
+        classifier_restarts=getattr(classifier, "restarts", 0),
+        classifier_deaths=tuple(getattr(classifier, "deaths", ())),
+        capture_error=str(parts.rec.failed) if parts.rec.failed is not None else None,
+    )
+
+
+def _close_capture(recorder: Recorder, rec: RunRecorder) -> None:
+    """Close a capture the stack opened; a failure (disk full) is kept in ``rec.failed``."""
+    try:
+        recorder.close()
+    except CaptureError as exc:
+        log.info("capture could not be closed: %s", exc)
+        rec.failed = rec.failed or exc
+
+
+def _capture_failed(summary: RunSummary, rec: RunRecorder) -> RunSummary:
+    """The summary once the capture is closed: a failure found on closing is the run's exit."""
+    if rec.failed is None or summary.capture_error is not None:
+        return summary
+    return dataclasses.replace(summary, exit_code=EXIT_CAPTURE_FAILED, stop_reason=f"capture failed: {rec.failed}",
+                               capture_error=str(rec.failed))
 
 
 def run_stack(
@@ -309,7 +319,8 @@ def run_stack(
     instead of ``config.model`` classified in a child process.
     recorder: an open Recorder to record into (the caller closes it; the
     stack's TOPICS are registered on it) instead of ``config.record``.
-    stop: set it (from any thread or a signal handler) to end the run.
+    stop: set it (from any thread or a signal handler) to end the run; a
+    ``signals.StopEvent`` also says which signal set it.
     Raises AmosError subclasses when something cannot be opened.
     """
     stop = stop or threading.Event()
@@ -318,51 +329,37 @@ def run_stack(
     selector = GaitSelector(table, config.confidence_threshold, config.hysteresis_frames)
     with contextlib.ExitStack() as stack:
         if classifier is None and config.model is not None:
-            process = ProcessClassifier(config.model)
-            stack.callback(process.close)
-            classifier = process
-        run = _Run(config, selector, stop)
-        problems = stack.enter_context(loop_scheduling(not run.clock.lockstep, config.rt_priority))
-        link = stack.enter_context(MBoardLink(config.port, timeout=config.link_timeout_s, on_bytes=run.on_bytes))
-        run.link = link
-        if recorder is None and config.record is not None:
-            recorder = stack.enter_context(Recorder(config.record, run_metadata(config, table.source)))
-        if recorder is not None:
-            recorder.register_all(TOPICS)
-            run.recorder = recorder
+            classifier = stack.enter_context(contextlib.closing(ProcessClassifier(config.model)))
+        parts, problems = _open(stack, config, selector, recorder, stop)
         for problem in problems:
-            run.event("run", "warning", problem)
+            parts.rec.event("run", "warning", problem)
         if config.camera is not None:
-            run.start_vision(classifier)
-            stack.callback(run.worker.stop)
+            stack.callback(_start_vision(parts, classifier).stop)
         loop_started = time.perf_counter()
+        steps = 0
         try:
-            exit_code, reason = run.loop()
+            result, steps = run_loop(parts)
         finally:
-            run.stand()
-        loop_s = time.perf_counter() - loop_started
-        timing = run.clock.timing()
-        summary = RunSummary(
-            exit_code=exit_code,
-            stop_reason=reason,
-            clock=config.clock,
-            steps=run.step,
-            log_duration_s=run.step * CONTROL_PERIOD_S if run.clock.lockstep else loop_s,
-            wall_s=time.perf_counter() - started,
-            c=selector.c,
-            group=selector.group,
-            gait=selector.gait,
-            gait_switches=tuple(run.switches),
-            camera_frames=run.frames,
-            classifications=run.classifications,
-            vision_errors=run.vision_errors,
-            vision_problem=run.vision_problem,
-            link_failures=run.watchdog.total,
-            link=dataclasses.asdict(link.counters),
-            timing=timing.to_dict() if timing else None,
-            capture=str(recorder.path) if recorder is not None else None,
-            capture_messages=recorder.stats.messages + 1 if recorder is not None else 0,  # + summary
-            warnings=tuple(run.warnings),
-        )
-        run.write("/run/summary", summary.to_dict())
-    return summary
+            stand(parts, steps)
+        summary = _summary(parts, result, steps, (started, loop_started), classifier)
+        parts.rec.write("/run/summary", summary.to_dict())
+    return _capture_failed(summary, parts.rec)
+
+
+def _open(stack: contextlib.ExitStack, config: RunConfig, selector: GaitSelector, recorder: Recorder | None,
+          stop: threading.Event) -> tuple[RunParts, list[str]]:
+    """Open scheduling, link and capture on ``stack``; the run's parts and the scheduling problems."""
+    clock = LockstepClock() if config.clock == "lockstep" else RealtimeClock()
+    problems = stack.enter_context(loop_scheduling(not clock.lockstep, config.rt_priority))
+    rec = RunRecorder()
+    link = stack.enter_context(MBoardLink(config.port, timeout=config.link_timeout_s, on_bytes=rec.on_bytes))
+    if recorder is None and config.record is not None:
+        recorder = Recorder(config.record, run_metadata(config, selector.table.source))
+        stack.callback(_close_capture, recorder, rec)
+    if recorder is not None:
+        rec.attach(recorder)
+    feed = VisionFeed(None, selector, rec, lockstep=clock.lockstep, frame_every=config.frame_every,
+                      timeout_s=config.classifier_timeout_s)
+    controller = Controller(c=selector.c, walk=config.walk)
+    parts = RunParts(config, clock, controller, selector, LinkWatchdog(config.max_link_failures), link, rec, feed, stop)
+    return parts, problems

@@ -4,24 +4,54 @@ Protocol (no pickle): the parent writes frames to stdin as a header
 (``FRAME_HEADER``: height, width, channels as little-endian uint32) followed
 by height·width·channels bytes (uint8, BGR); the child writes one JSON line per
 message to stdout: first ``{"ready": true}`` or ``{"error": ...}``, then per
-frame ``{"result": {terrain, group, confidence, latency_ms, probabilities}}``
-or ``{"error": "..."}``. EOF on stdin ends the child.
+frame ``{"result": {terrain, group, confidence, latency_ms, probabilities}}``,
+``{"error": "..."}`` (the classifier failed on it) or ``{"error": "...",
+"dropped": reason}`` (refused unread: "frame too large" over
+``MAX_FRAME_BYTES``, "bad frame" for a shape that is no picture). No frame
+ends the process: its bytes are skipped and the next header read. EOF on
+stdin ends the child; the stop signals (SIGINT, SIGTERM, SIGHUP, SIGQUIT)
+are ignored, since the parent owns the shutdown and closes stdin.
 """
 
 from __future__ import annotations
 
 import json
+import signal
 import struct
 import sys
 
 FRAME_HEADER = struct.Struct("<III")
 #: Largest frame accepted (a 4K BGR picture).
 MAX_FRAME_BYTES = 3840 * 2160 * 3
+#: Channels a frame may have: grey, BGR, BGRA.
+CHANNELS = (1, 3, 4)
+#: Bytes skipped per read when dropping a frame.
+_SKIP_BLOCK = 1 << 20
 
 
 def _send(out, message: dict) -> None:
     out.write(json.dumps(message).encode() + b"\n")
     out.flush()
+
+
+def refusal(shape: tuple[int, int, int]) -> tuple[str, str] | None:
+    """(reason, message) if a frame of this shape is not classified, else None."""
+    height, width, channels = shape
+    if height == 0 or width == 0 or channels not in CHANNELS:
+        return "bad frame", f"frame {shape} is not a picture (height, width > 0, channels {CHANNELS})"
+    if height * width * channels > MAX_FRAME_BYTES:
+        return "frame too large", f"frame {shape} is larger than {MAX_FRAME_BYTES} bytes; dropped"
+    return None
+
+
+def _skip(inp, size: int) -> bool:
+    """Read and forget ``size`` bytes; False at EOF."""
+    while size > 0:
+        block = inp.read(min(size, _SKIP_BLOCK))
+        if not block:
+            return False
+        size -= len(block)
+    return True
 
 
 def serve(model_path: str, inp, out) -> int:
@@ -42,9 +72,12 @@ def serve(model_path: str, inp, out) -> int:
             return 0
         shape = FRAME_HEADER.unpack(header)
         size = shape[0] * shape[1] * shape[2]
-        if size > MAX_FRAME_BYTES:
-            _send(out, {"error": f"frame {shape} is larger than {MAX_FRAME_BYTES} bytes"})
-            return 1
+        refused = refusal(shape)
+        if refused is not None:
+            if not _skip(inp, size):
+                return 0
+            _send(out, {"error": refused[1], "dropped": refused[0]})
+            continue
         data = inp.read(size)
         if len(data) < size:
             return 0
@@ -61,4 +94,6 @@ def serve(model_path: str, inp, out) -> int:
 
 def main(model_path: str) -> int:
     """Entry point of the child process."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
+        signal.signal(sig, signal.SIG_IGN)
     return serve(model_path, sys.stdin.buffer, sys.stdout.buffer)

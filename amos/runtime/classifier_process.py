@@ -1,0 +1,220 @@
+"""A model file classified in a child process (``amos.runtime.vision_server``), restarted if it dies.
+
+``ProcessClassifier.classify`` blocks the calling (worker) thread only: the
+frame goes to the child's stdin as a header and raw bytes, the answer comes
+back as one JSON line. A frame the child refuses (too large, bad shape) is a
+``FrameDropped``; the child carries on. If the child dies anyway, the call
+raises ``ClassifierDied`` with its real cause (exit code or signal, the tail
+of its stderr), and the next call after a backoff (``RESTART_BACKOFF_S``,
+doubling up to ``MAX_RESTART_BACKOFF_S``, reset by a good answer) starts a
+new child; until then calls raise ``ClassifierDown`` at once, so the loop
+keeps the last gait.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import logging
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from amos.runtime.vision_server import FRAME_HEADER
+from amos.vision.errors import VisionError
+
+log = logging.getLogger(__name__)
+
+#: First wait before restarting a dead classifier process; doubles per failed restart.
+RESTART_BACKOFF_S = 0.5
+#: Longest wait between restarts (a child that dies at once keeps costing little).
+MAX_RESTART_BACKOFF_S = 30.0
+#: Lines of the child's stderr kept to explain its death.
+STDERR_TAIL_LINES = 8
+
+# Not "-m amos.runtime.vision_server": this package imports that module already.
+_CHILD = "import sys; from amos.runtime.vision_server import main; sys.exit(main(sys.argv[1]))"
+
+
+class FrameDropped(VisionError):
+    """The classifier process refused one frame (``kind`` says why) and carries on."""
+
+    def __init__(self, message: str, kind: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+class ClassifierDied(VisionError):
+    """The classifier process died; the message holds its cause."""
+
+    kind = "classifier died"
+
+
+class ClassifierDown(VisionError):
+    """The classifier process is dead and waits for its restart."""
+
+    kind = "classifier down"
+
+
+def _longer(backoff_s: float) -> float:
+    return min(max(2 * backoff_s, RESTART_BACKOFF_S), MAX_RESTART_BACKOFF_S)
+
+
+class _Child:
+    """One classifier child process; its stderr is drained into a short tail."""
+
+    def __init__(self, model_path: Path, start_timeout_s: float, on_start: Callable[[int], None] | None) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, "-c", _CHILD, str(model_path)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        )
+        if on_start is not None:
+            on_start(self.process.pid)
+        self._tail: collections.deque[str] = collections.deque(maxlen=STDERR_TAIL_LINES)
+        self._drain = threading.Thread(target=self._read_stderr, name="classifier-stderr", daemon=True)
+        self._drain.start()
+        ready = threading.Timer(start_timeout_s, self.process.kill)
+        ready.start()
+        try:
+            self.hello = self.read()
+        finally:
+            ready.cancel()
+
+    def _read_stderr(self) -> None:
+        for line in self.process.stderr:
+            text = line.decode("utf-8", "replace").rstrip()
+            if text:
+                self._tail.append(text)
+                log.debug("classifier process: %s", text)
+
+    def read(self) -> dict[str, Any]:
+        line = self.process.stdout.readline()
+        return json.loads(line) if line else {}
+
+    def ask(self, frame: np.ndarray) -> tuple[dict[str, Any], str]:
+        """The child's answer to one frame ({} if it is gone) and the pipe error, if any."""
+        try:
+            self.process.stdin.write(FRAME_HEADER.pack(*frame.shape) + frame.tobytes())
+            self.process.stdin.flush()
+            return self.read(), ""
+        except (OSError, ValueError) as exc:
+            return {}, f"{type(exc).__name__}: {exc}"
+
+    def cause(self) -> str:
+        """Why the child ended: its exit code or signal and the tail of its stderr."""
+        try:
+            code = self.process.wait(2.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            code = self.process.wait()
+            how = "stopped answering and was killed"
+        else:
+            how = (f"killed by {signal.Signals(-code).name}" if code < 0 and -code in signal.valid_signals()
+                   else f"exit code {code}")
+        self._drain.join(1.0)
+        tail = " | ".join(self._tail)
+        return f"{how}; stderr: {tail}" if tail else f"{how}; no stderr"
+
+    def close(self) -> None:
+        for stream in (self.process.stdin, self.process.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass
+        try:
+            self.process.wait(2.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        self._drain.join(1.0)
+        self.process.stderr.close()
+
+
+class ProcessClassifier:
+    """``classify(frame)`` by a child process that loads ``model_path``; restarted if it dies.
+
+    deaths: the cause of each death, in order; restarts: restarts that
+    loaded the model. on_start(pid) is called for every child started (the
+    runtime lowers its priority and moves it off the loop's core).
+    """
+
+    def __init__(self, model_path: Path, start_timeout_s: float = 120.0, *,
+                 restart_backoff_s: float = RESTART_BACKOFF_S,
+                 on_start: Callable[[int], None] | None = None) -> None:
+        self._model_path = Path(model_path)
+        self._start_timeout_s = start_timeout_s
+        self._on_start = on_start
+        self._first_backoff_s = restart_backoff_s
+        self._backoff_s = restart_backoff_s
+        self._restart_at = 0.0
+        self.deaths: list[str] = []
+        self.restarts = 0
+        self._child: _Child | None = self._start()
+
+    @property
+    def _process(self) -> subprocess.Popen:
+        """The current child process (tests kill it); raises if none runs."""
+        if self._child is None:
+            raise VisionError("no classifier process is running")
+        return self._child.process
+
+    def _start(self) -> _Child:
+        child = _Child(self._model_path, self._start_timeout_s, self._on_start)
+        if child.hello.get("ready") is not True:
+            reason = child.hello.get("error") or child.cause()
+            child.close()
+            raise VisionError(f"cannot load terrain model {self._model_path} in the classifier process: {reason}")
+        return child
+
+    def classify(self, frame_bgr: np.ndarray) -> Any:
+        from amos.vision import Classification
+
+        child = self._child if self._child is not None else self._restart()
+        frame = np.ascontiguousarray(frame_bgr, dtype=np.uint8)
+        if frame.ndim == 2:
+            frame = frame[:, :, None]
+        answer, problem = child.ask(frame)
+        if "result" in answer:
+            self._backoff_s = self._first_backoff_s
+            return Classification(**answer["result"])
+        if answer:
+            if "dropped" in answer:
+                raise FrameDropped(answer["error"], answer["dropped"])
+            raise VisionError(answer["error"])
+        raise self._died(child, problem)
+
+    def _died(self, child: _Child, problem: str) -> ClassifierDied:
+        cause = child.cause() + (f"; {problem}" if problem else "")
+        child.close()
+        self._child = None
+        self.deaths.append(cause)
+        self._restart_at = time.monotonic() + self._backoff_s
+        log.error("classifier process died (%s); restarting in %.1f s", cause, self._backoff_s)
+        return ClassifierDied(f"the classifier process died ({cause}); restarting in {self._backoff_s:.1f} s")
+
+    def _restart(self) -> _Child:
+        wait = self._restart_at - time.monotonic()
+        if wait > 0:
+            raise ClassifierDown(f"the classifier process is down ({self.deaths[-1]}); restart in {wait:.1f} s")
+        try:
+            self._child = self._start()
+        except VisionError as exc:
+            self._backoff_s = _longer(self._backoff_s)
+            self._restart_at = time.monotonic() + self._backoff_s
+            raise ClassifierDown(f"{exc}; next restart in {self._backoff_s:.1f} s") from exc
+        self.restarts += 1
+        self._backoff_s = _longer(self._backoff_s)
+        log.warning("classifier process restarted (%d restart(s))", self.restarts)
+        return self._child
+
+    def close(self) -> None:
+        if self._child is not None:
+            self._child.close()
+            self._child = None

@@ -1,0 +1,125 @@
+"""The loop's side of vision: take the worker's results, count them, let the selector switch.
+
+Real time: every result that is ready is taken, the loop never waits.
+Lockstep: one frame is asked for every ``frame_every`` steps and waited for
+(at most ``classifier_timeout_s``). Errors and dropped frames keep the last
+gait; they are counted by kind and reported as events, never raised.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from amos.gait import GaitDecision, GaitSelector
+from amos.runtime.classifier import VisionResult, VisionWorker
+from amos.runtime.recording import RunRecorder
+
+
+@dataclass
+class VisionTally:
+    """What vision did so far; ``last_result`` is perf_counter of the last result."""
+
+    last_result: float
+    frames: int = 0
+    classifications: int = 0
+    errors: int = 0
+    problem: str | None = None
+    dropped: Counter[str] = field(default_factory=Counter)
+    switches: list[dict[str, Any]] = field(default_factory=list)
+    camera_ended: bool = False
+    pending: bool = False
+    silent: bool = False
+
+
+class VisionFeed:
+    """Results of ``worker`` into ``selector``, recorded on ``rec``."""
+
+    def __init__(self, worker: VisionWorker | None, selector: GaitSelector, rec: RunRecorder, *,
+                 lockstep: bool, frame_every: int, timeout_s: float) -> None:
+        self.worker = worker
+        self.selector = selector
+        self.rec = rec
+        self.lockstep = lockstep
+        self.frame_every = frame_every
+        self.timeout_s = timeout_s
+        self.tally = VisionTally(time.perf_counter())
+
+    def keeping(self) -> str:
+        return f"keeping gait {self.selector.gait} (c={self.selector.c:g})"
+
+    def poll(self, step: int, stop: threading.Event) -> None:
+        """Take what is ready (lockstep: ask for this step's frame and wait for it)."""
+        if self.worker is None:
+            return
+        results = self.worker.poll()
+        tally = self.tally
+        if self.lockstep:
+            if results:
+                tally.pending = False
+            if step % self.frame_every == 0 and not (tally.pending or tally.camera_ended):
+                self.worker.request(step, self.rec.t_ns)
+                result = self.worker.wait(self.timeout_s, stop)
+                tally.pending = result is None
+                results += [result] if result is not None else []
+        for result in results:
+            self.take(result)
+        self._check_silence()
+
+    def _check_silence(self) -> None:
+        tally = self.tally
+        waited = time.perf_counter() - tally.last_result
+        if not tally.silent and not tally.camera_ended and waited > self.timeout_s:
+            tally.silent = True
+            tally.problem = f"no classification for {waited:.1f} s"
+            self.rec.event("vision", "warning", f"classifier silent for {waited:.1f} s; {self.keeping()}")
+
+    def take(self, result: VisionResult) -> None:
+        tally = self.tally
+        tally.last_result = time.perf_counter()
+        if tally.silent:
+            tally.silent = False
+            self.rec.event("vision", "info", "classifier answers again")
+        if result.ended:
+            tally.camera_ended = True
+            self.rec.event("camera", "warning", f"camera ended after {tally.frames} frame(s); {self.keeping()}")
+            return
+        tally.frames = max(tally.frames, result.frame + 1)
+        if result.error is not None:
+            tally.errors += 1
+            tally.problem = result.error
+            tally.dropped[result.kind or "classifier error"] += 1
+            self.rec.event("vision", "warning", f"frame {result.frame}: {result.error}; {self.keeping()}")
+            return
+        if result.classification is not None:
+            self._classified(result)
+
+    def _classified(self, result: VisionResult) -> None:
+        cls = result.classification
+        self.tally.classifications += 1
+        self.rec.write(
+            "/vision/classification",
+            {
+                "step": self.rec.step,
+                "frame": result.frame,
+                "terrain": cls.terrain,
+                "group": cls.group,
+                "confidence": float(cls.confidence),
+                "latency_ms": float(cls.latency_ms),
+                "probabilities": {k: float(v) for k, v in cls.probabilities.items()},
+            },
+            result.log_time_ns,
+        )
+        decision = self.selector.update(cls)
+        if decision is not None:
+            self._switch(decision, result)
+
+    def _switch(self, decision: GaitDecision, result: VisionResult) -> None:
+        """Record a switch; the summary also gets how long the result waited to be applied."""
+        record = decision.to_dict() | {"step": self.rec.step}
+        self.rec.write("/gait/decision", record)
+        age_ms = (time.perf_counter() - result.done_at) * 1e3
+        self.tally.switches.append(record | {"frame": result.frame, "result_age_ms": age_ms})
