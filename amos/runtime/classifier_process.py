@@ -148,6 +148,9 @@ class ProcessClassifier:
     def __init__(self, model_path: Path, start_timeout_s: float = 120.0, *,
                  restart_backoff_s: float = RESTART_BACKOFF_S,
                  on_start: Callable[[int], None] | None = None) -> None:
+        from amos.vision import Classification  # imported now, before the loop freezes the collector
+
+        self._classification = Classification
         self._model_path = Path(model_path)
         self._start_timeout_s = start_timeout_s
         self._on_start = on_start
@@ -174,8 +177,6 @@ class ProcessClassifier:
         return child
 
     def classify(self, frame_bgr: np.ndarray) -> Any:
-        from amos.vision import Classification
-
         child = self._child if self._child is not None else self._restart()
         frame = np.ascontiguousarray(frame_bgr, dtype=np.uint8)
         if frame.ndim == 2:
@@ -183,7 +184,7 @@ class ProcessClassifier:
         answer, problem = child.ask(frame)
         if "result" in answer:
             self._backoff_s = self._first_backoff_s
-            return Classification(**answer["result"])
+            return self._classification(**answer["result"])
         if answer:
             if "dropped" in answer:
                 raise FrameDropped(answer["error"], answer["dropped"])

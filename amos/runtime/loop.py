@@ -52,7 +52,7 @@ from amos.runtime.config import (
 )
 from amos.runtime.recording import MAX_WARNINGS, RunRecorder
 from amos.runtime.safety import LinkWatchdog, standing_posture
-from amos.runtime.sched import loop_scheduling
+from amos.runtime.sched import LoopTuning, classifier_placement, collector_out_of_loop, loop_cores, loop_scheduling
 from amos.runtime.signals import signal_of
 from amos.runtime.vision_feed import VisionFeed
 
@@ -176,15 +176,17 @@ def control_step(parts: RunParts, step: int) -> Stop | None:
     parts.controller.c = parts.selector.c
     out = parts.controller.step()
     rec = parts.rec
-    rec.write("/control/neurons", _neurons(step, out))
-    rec.write("/control/commands", _commands(step, out))
+    if rec.recording:  # no messages built for nobody
+        rec.write("/control/neurons", _neurons(step, out))
+        rec.write("/control/commands", _commands(step, out))
     try:
         reading = parts.link.exchange(out.commands)
     except MBoardError as exc:
         return _link_failed(parts, step, exc)
     parts.watchdog.ok()
     rec.flush_bytes()
-    rec.write("/mboard/sensors", _sensors(step, reading))
+    if rec.recording:
+        rec.write("/mboard/sensors", _sensors(step, reading))
     return None
 
 
@@ -204,8 +206,8 @@ def _link_failed(parts: RunParts, step: int, exc: MBoardError) -> Stop | None:
     return Stop(EXIT_SAFETY_STOP, f"safety stop: {reason}")
 
 
-def run_loop(parts: RunParts) -> tuple[Stop, int]:
-    """Step until a stop; returns it and the number of steps taken."""
+def run_loop(parts: RunParts, tuning: LoopTuning) -> tuple[Stop, int]:
+    """Step until a stop; returns it and the number of steps taken (the collector kept out, per ``tuning``)."""
     config = parts.config
     n_steps = None if config.duration_s is None else max(1, round(config.duration_s / CONTROL_PERIOD_S))
     table = parts.selector.table
@@ -219,11 +221,13 @@ def run_loop(parts: RunParts) -> tuple[Stop, int]:
         parts.clock.log_time_ns(0),
     )
     step = 0
-    while (stop := pending_stop(parts, step, n_steps)) is None:
-        stop = control_step(parts, step)
-        step += 1
-        if stop is not None:
-            break
+    with collector_out_of_loop(tuning) as idle:
+        while (stop := pending_stop(parts, step, n_steps)) is None:
+            stop = control_step(parts, step)
+            step += 1
+            if stop is not None:
+                break
+            idle(step)
     return stop, step
 
 
@@ -312,6 +316,7 @@ def run_stack(
     classifier: Classifier | None = None,
     recorder: Recorder | None = None,
     stop: threading.Event | None = None,
+    tuning: LoopTuning | None = None,
 ) -> RunSummary:
     """Run the online stack; returns why and how it ended.
 
@@ -321,15 +326,22 @@ def run_stack(
     stack's TOPICS are registered on it) instead of ``config.record``.
     stop: set it (from any thread or a signal handler) to end the run; a
     ``signals.StopEvent`` also says which signal set it.
+    tuning: what keeps a real-time loop steady (default: all of it; the
+    classifier niced and the cores split in real time only).
     Raises AmosError subclasses when something cannot be opened.
     """
     stop = stop or threading.Event()
+    tuning = tuning or LoopTuning()
+    realtime = config.clock == "realtime"
     started = time.perf_counter()
     table = load_gait_table(config.gaits)
     selector = GaitSelector(table, config.confidence_threshold, config.hysteresis_frames)
     with contextlib.ExitStack() as stack:
         if classifier is None and config.model is not None:
-            classifier = stack.enter_context(contextlib.closing(ProcessClassifier(config.model)))
+            place = classifier_placement(tuning) if realtime else None
+            classifier = stack.enter_context(contextlib.closing(ProcessClassifier(config.model, on_start=place)))
+        if realtime:
+            stack.enter_context(loop_cores(tuning))
         parts, problems = _open(stack, config, selector, recorder, stop)
         for problem in problems:
             parts.rec.event("run", "warning", problem)
@@ -338,7 +350,7 @@ def run_stack(
         loop_started = time.perf_counter()
         steps = 0
         try:
-            result, steps = run_loop(parts)
+            result, steps = run_loop(parts, tuning)
         finally:
             stand(parts, steps)
         summary = _summary(parts, result, steps, (started, loop_started), classifier)

@@ -43,6 +43,11 @@ class RunRecorder:
         self.capture = self._active = recorder
         self._guard(recorder.register_all, TOPICS)
 
+    @property
+    def recording(self) -> bool:
+        """True while messages go to a capture."""
+        return self._active is not None
+
     def at(self, step: int, t_ns: int) -> None:
         """Messages from now on belong to ``step`` at log time ``t_ns``."""
         self.step, self.t_ns = step, t_ns
@@ -63,6 +68,10 @@ class RunRecorder:
         (self._tx if direction == "tx" else self._rx).extend(data)
 
     def flush_bytes(self) -> None:
+        if self._active is None:
+            self._tx.clear()
+            self._rx.clear()
+            return
         for topic, buf in (("/mboard/tx", self._tx), ("/mboard/rx", self._rx)):
             if buf:
                 self.write(topic, {"step": self.step, "length": len(buf), "hex": buf.hex()})
