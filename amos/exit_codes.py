@@ -16,8 +16,14 @@ EXIT_USAGE = 2
 #: `amos run` stopped on the link (timed out, kept replying corrupt bytes or went
 #: away) after sending the standing posture; the reason is on stderr and in the summary.
 EXIT_SAFETY_STOP = 3
-#: Interrupted by SIGINT (Ctrl-C): the run stopped cleanly, as for its duration.
-EXIT_INTERRUPTED = 130
+#: `amos run` could not write its capture (e.g. the disk is full): the legs stood,
+#: the file so far stays readable; the reason is on stderr and in the summary.
+EXIT_CAPTURE_FAILED = 4
+#: Stopped by signal N: 128 + N (SIGHUP 129, SIGINT 130, SIGQUIT 131, SIGTERM 143);
+#: the run stopped cleanly (standing posture sent, capture closed), as for its duration.
+EXIT_SIGNAL_BASE = 128
+#: Interrupted by SIGINT (Ctrl-C).
+EXIT_INTERRUPTED = EXIT_SIGNAL_BASE + 2
 #: The reader of stdout went away (e.g. `| head`): output stopped quietly (128 + SIGPIPE, as a shell reports).
 EXIT_BROKEN_PIPE = 141
 
@@ -27,7 +33,11 @@ EXIT_CODES: dict[int, str] = {
     EXIT_ERROR: "error, explained in one line on stderr",
     EXIT_USAGE: "usage error: the command line is wrong",
     EXIT_SAFETY_STOP: "safety stop (amos run): the link failed; the standing posture was sent",
+    EXIT_CAPTURE_FAILED: "capture failed (amos run): e.g. disk full; the legs stood, the file so far is readable",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
+    129: "amos run stopped by SIGHUP (128 + N for signal N); standing posture sent, capture closed",
+    131: "amos run stopped by SIGQUIT",
+    143: "amos run stopped by SIGTERM",
     EXIT_BROKEN_PIPE: "stdout was closed early (e.g. piped into head); output stopped quietly",
 }
 #: The same for `amos-hil`: a scenario's verdict is its exit code; the stack's own code is in the report.

@@ -1,10 +1,13 @@
 """`amos run`: the online stack against a port (real board, emulator pty or pyserial URL).
 
-It ends when the duration is reached (0); when something cannot be opened
-(1, one line on stderr); on a safety stop (3): the link timed out, kept
-replying corrupt bytes or went away, and the reason is on stderr; or on
-SIGINT (Ctrl-C, 130): the loop stops cleanly, sends the standing posture and
-closes the capture. Defaults are RunConfig's.
+Exit codes: 0 the duration was reached; 1 something could not be opened
+(one line on stderr); 3 safety stop — the link timed out, kept replying
+corrupt bytes or went away (the reason is on stderr); 4 the capture could not
+be written, e.g. the disk is full (the legs stand, the file so far stays
+readable; the reason is on stderr); 128 + N stopped by signal N: 130 SIGINT
+(Ctrl-C), 143 SIGTERM, 129 SIGHUP, 131 SIGQUIT — the loop stops cleanly,
+sends the standing posture and closes the capture; a second signal does not
+cut that short.
 """
 
 from __future__ import annotations
@@ -12,9 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import signal
 import sys
-import threading
 from pathlib import Path
 
 
@@ -58,8 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from amos.control import Walk
-    from amos.runtime.config import EXIT_SAFETY_STOP, RunConfig
+    from amos.runtime.config import EXIT_CAPTURE_FAILED, EXIT_SAFETY_STOP, RunConfig
     from amos.runtime.loop import run_stack
+    from amos.runtime.signals import stop_on_signals
 
     config = RunConfig(
         port=args.port,
@@ -79,12 +81,8 @@ def _run(args: argparse.Namespace) -> int:
         rt_priority=args.rt_priority,
         scenario=args.scenario,
     )
-    stop = threading.Event()
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
-    try:
+    with stop_on_signals() as stop:
         summary = run_stack(config, stop=stop)
-    finally:
-        signal.signal(signal.SIGINT, previous)
     if args.json:
         print(json.dumps(summary.to_dict(), indent=2))
     else:
@@ -93,6 +91,6 @@ def _run(args: argparse.Namespace) -> int:
             f"gait {summary.gait} (c={summary.c:g}, {summary.group}), "
             f"{len(summary.gait_switches)} switch(es), {summary.classifications} classification(s)"
         )
-    if summary.exit_code == EXIT_SAFETY_STOP:
+    if summary.exit_code in (EXIT_SAFETY_STOP, EXIT_CAPTURE_FAILED):
         print(f"amos: {summary.stop_reason}", file=sys.stderr)
     return summary.exit_code
