@@ -7,7 +7,11 @@ steps per second and as a multiple of real time (one step = 0.0372 s), with
 the emulator process's CPU time per step (which does not depend on how busy
 the machine is).
 
-    .venv/bin/python benchmarks/emulator_lockstep.py [--steps 1000] [--repeats 5] [--json]
+    .venv/bin/python benchmarks/emulator_lockstep.py [--steps 1000] [--repeats 5] [--json] [--tree DIR ...]
+
+With several --tree folders (source trees, e.g. `git worktree add /tmp/base
+main`), each case runs each tree's emulator in turn, repeat by repeat, so a
+before/after comparison shares the machine's load.
 """
 
 from __future__ import annotations
@@ -41,8 +45,8 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def run_once(steps: int, wire_time: bool, truth: bool, request_buffer: int) -> tuple[float, float]:
-    """Steps per second, and emulator CPU ms per step, for one emulator process."""
+def run_once(steps: int, wire_time: bool, truth: bool, request_buffer: int, tree: Path = ROOT) -> tuple[float, float]:
+    """Steps per second, and emulator CPU ms per step, for one emulator process of a source tree."""
     with tempfile.TemporaryDirectory() as tmp:
         link = Path(tmp) / "ttyAMOS"
         cmd = [sys.executable, "-m", "emulator", "--link", str(link)]
@@ -50,7 +54,8 @@ def run_once(steps: int, wire_time: bool, truth: bool, request_buffer: int) -> t
             cmd.append("--no-wire-time")
         if truth:
             cmd += ["--truth", str(Path(tmp) / "truth.jsonl")]
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=subprocess.PIPE, text=True)
         try:
             while proc.stdout.readline().strip() != "ready":
                 if proc.poll() is not None:
@@ -83,7 +88,9 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--tree", type=Path, action="append", help="source tree whose emulator runs (repeatable)")
     args = ap.parse_args()
+    trees = [t.resolve() for t in args.tree] if args.tree else [ROOT]
     cases = [
         ("no wire time, truth file", False, True, 2),
         ("no wire time, no truth", False, False, 2),
@@ -93,14 +100,18 @@ def main() -> int:
     results = []
     load_before = os.getloadavg()[0]
     for name, wire, truth, buf in cases:
-        runs = [run_once(args.steps if not wire else args.steps // 4, wire, truth, buf)
-                for _ in range(args.repeats)]
-        rates = [r for r, _ in runs]
-        med = statistics.median(rates)
-        results.append({"case": name, "median_steps_per_s": round(med, 1),
-                         "x_real_time": round(med * PERIOD_S, 2),
-                         "emulator_cpu_ms_per_step": round(statistics.median(c for _, c in runs), 3),
-                         "runs_steps_per_s": [round(r, 1) for r in rates]})
+        runs: dict[Path, list[tuple[float, float]]] = {tree: [] for tree in trees}
+        for _ in range(args.repeats):
+            for tree in trees:
+                runs[tree].append(run_once(args.steps if not wire else args.steps // 4, wire, truth, buf, tree))
+        for tree, tree_runs in runs.items():
+            rates = [r for r, _ in tree_runs]
+            med = statistics.median(rates)
+            label = name if len(trees) == 1 else f"{name} [{tree}]"
+            results.append({"case": label, "median_steps_per_s": round(med, 1),
+                            "x_real_time": round(med * PERIOD_S, 2),
+                            "emulator_cpu_ms_per_step": round(statistics.median(c for _, c in tree_runs), 3),
+                            "runs_steps_per_s": [round(r, 1) for r in rates]})
     load = f"load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after"
     if args.json:
         print(json.dumps({"load": load, "results": results}, indent=1))

@@ -39,11 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
+from emulator.contact import PLUNGER_N, FeetContacts
 from emulator.course import Course
 from emulator.errors import EmulatorError
 from emulator.joints import LEG_NAMES, MOTOR_NAMES, leg_motor_indices
 from emulator.servo import Servos, ServoSpec
-from emulator.terrain import MODEL_PARAMS, ROBOT_FILTER, Ground
+from emulator.terrain import ROBOT_FILTER, Ground
 
 #: Control period of the board (s): one lockstep step.
 CONTROL_PERIOD_S = 0.0372
@@ -71,29 +72,6 @@ FEMUR_STANCE_RAD = math.radians(10.0)
 #: FTi = −125° (mid walking range) and CTr 37.5..45° the tibia hangs within a
 #: few degrees of vertical.
 KNEE_OFFSET_DEG = 30.0
-#: Foot pad and leg structure, normal to the ground: about 3 mm under the
-#: weight on three feet, so lift-off follows the CTr command within a step.
-FOOT_STIFFNESS_N_M = 6000.0
-FOOT_DAMPING_N_S_M = 60.0
-#: The foot's contact sensor: a light spring plunger standing PLUNGER_M out of
-#: the pad; it pushes PLUNGER_N once the pad touches (the sensor's full scale,
-#: emulator.sensors.FOOT_FULL_SCALE_N), so a touching foot reads as down
-#: whatever share of the weight it carries.
-PLUNGER_M = 0.008
-PLUNGER_N = 3.0
-#: Stick–slip spring of a foot to its anchor on the ground: the compliance
-#: of the leg along the stroke (TC servo position loop and gear backlash, a
-#: few degrees under a newton-metre, and the plastic leg) in series with the
-#: pad. Soft enough that stance legs whose TC sweeps disagree share the load
-#: elastically, so the body walks at about the mean of their stroke speeds
-#: instead of being held back by the slowest foot slipping.
-ANCHOR_STIFFNESS_N_M = 600.0
-ANCHOR_DAMPING_N_S_M = 20.0
-#: Time over which yielding soil responds to a foot's sweep speed (the
-#: servos follow each 0.0372 s command in a burst, which the soil averages).
-SHEAR_TIME_S = 0.05
-#: Time over which repeated fast sweeps loosen (and a calm gait lets settle) the soil bed.
-BED_TIME_S = 1.0
 #: TC joint positions on the torso (body frame, m), in LEG_NAMES order.
 HIP_X_M = np.array([0.12, 0.0, -0.12, 0.12, 0.0, -0.12])
 HIP_Z_M = -TORSO_HEIGHT_M / 2
@@ -106,8 +84,10 @@ SPEED_WINDOW_S = 1.0
 #: plunger's travel) for most of a step.
 ON_GROUND_N = PLUNGER_N / 2
 
-_LEG_JOINTS = np.array([leg_motor_indices(leg) for leg in LEG_NAMES])  # (6, 3)
-_P = MODEL_PARAMS
+_LEG_JOINT_TUPLES = tuple(leg_motor_indices(leg) for leg in LEG_NAMES)
+_HIP_X = tuple(HIP_X_M.tolist())
+_CTR_ZERO_RAD = math.radians(45.0)
+_KNEE_OFFSET_RAD = math.radians(KNEE_OFFSET_DEG)
 
 
 class BodyError(EmulatorError):
@@ -145,26 +125,54 @@ def leg_kinematics(joint_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Returns feet (6, 2) float64 (x forward, z up, body frame, m; the foot
     centre) and jacobians (6, 2, 3) float64: d(x, z)/d(TC, CTr, FTi) per radian.
     """
-    q = np.radians(np.asarray(joint_deg, dtype=np.float64)[_LEG_JOINTS])  # (6, 3)
-    alpha = q[:, 0]
-    eps = q[:, 1] - math.radians(45.0) + FEMUR_STANCE_RAD
-    delta = -q[:, 2] - math.radians(KNEE_OFFSET_DEG)  # knee deflection of the tibia from the femur
-    tib = delta - eps  # tibia angle below horizontal
-    r = COXA_M + FEMUR_M * np.cos(eps) + TIBIA_M * np.cos(tib)
-    h = -FEMUR_M * np.sin(eps) + TIBIA_M * np.sin(tib)
-    dr_de = -FEMUR_M * np.sin(eps) + TIBIA_M * np.sin(tib)
-    dr_dd = -TIBIA_M * np.sin(tib)
-    dh_de = -FEMUR_M * np.cos(eps) - TIBIA_M * np.cos(tib)
-    dh_dd = TIBIA_M * np.cos(tib)
-    sa, ca = np.sin(alpha), np.cos(alpha)
-    feet = np.stack([HIP_X_M + r * sa, HIP_Z_M - h], axis=1)
-    jac = np.zeros((6, 2, 3))
-    jac[:, 0, 0] = r * ca
-    jac[:, 0, 1] = sa * dr_de
-    jac[:, 0, 2] = -sa * dr_dd
-    jac[:, 1, 1] = -dh_de
-    jac[:, 1, 2] = -dh_dd
+    legs = _legs(np.asarray(joint_deg, dtype=np.float64).tolist())
+    feet = np.array([leg[:2] for leg in legs])
+    jac = np.array([[leg[2:5], (0.0, *leg[5:7])] for leg in legs])
     return feet, jac
+
+
+def leg_points(joint_deg: np.ndarray) -> np.ndarray:
+    """Each leg's joints in the sagittal plane, (6, 4, 2) float64 (x forward, z up, body frame, m).
+
+    Per leg (LEG_NAMES order): the TC joint on the torso, the CTr joint (the
+    coxa's end), the FTi joint (knee) and the foot centre.
+    """
+    legs = _legs(np.asarray(joint_deg, dtype=np.float64).tolist())
+    return np.array([[(hip_x, HIP_Z_M), (leg[7], HIP_Z_M), leg[8:10], leg[:2]] for hip_x, leg in zip(_HIP_X, legs)])
+
+
+def _legs(joint_deg: list[float]) -> list[tuple[float, ...]]:
+    """The six legs' geometry (LEG_NAMES order) from the 19 joint angles (degrees).
+
+    Per leg: foot centre x, z (body frame, m); the Jacobian's d(x)/d(TC, CTr,
+    FTi) and d(z)/d(CTr, FTi) per radian (d(z)/d(TC) is 0); the CTr joint's x;
+    the knee's x, z. Scalar floats: on six legs numpy's per-call cost is most
+    of the work, and the operations and their order are those of the array
+    form this replaced, so the results are the same bit for bit.
+    """
+    legs = []
+    for hip_x, (tc, ctr, fti) in zip(_HIP_X, _LEG_JOINT_TUPLES):
+        alpha = math.radians(joint_deg[tc])
+        eps = math.radians(joint_deg[ctr]) - _CTR_ZERO_RAD + FEMUR_STANCE_RAD
+        delta = -math.radians(joint_deg[fti]) - _KNEE_OFFSET_RAD  # knee deflection of the tibia from the femur
+        tib = delta - eps  # tibia angle below horizontal
+        ce, se, ct, st = math.cos(eps), math.sin(eps), math.cos(tib), math.sin(tib)
+        knee_r = COXA_M + FEMUR_M * ce
+        r = knee_r + TIBIA_M * ct
+        h = -FEMUR_M * se + TIBIA_M * st
+        sa, ca = math.sin(alpha), math.cos(alpha)
+        legs.append((hip_x + r * sa, HIP_Z_M - h,
+                     r * ca, sa * h, -sa * (-TIBIA_M * st), -(-FEMUR_M * ce - TIBIA_M * ct), -(TIBIA_M * ct),
+                     hip_x + COXA_M * sa, hip_x + knee_r * sa, HIP_Z_M + FEMUR_M * se))
+    return legs
+
+
+def _sum(values: list[float]) -> float:
+    """Sum from the first value on, left to right: numpy's order for six float64 values."""
+    total = values[0]
+    for v in values[1:]:
+        total += v
+    return total
 
 
 class Robot:
@@ -193,13 +201,8 @@ class Robot:
         self._x0 = torso.position.x
 
         self._torque = np.zeros(len(MOTOR_NAMES))
-        self._in_contact = np.zeros(6, dtype=bool)
-        self._anchor_x = np.zeros(6)
-        self._sink = np.zeros(6)
-        self._loosened = np.zeros(6)  # slip fraction of each footprint's soil
-        self._bed = 0.0  # loosened fraction of the soil bed under the robot
-        self._shear_rate = np.zeros(6)  # each foot's sweep speed, low-passed (m/s)
-        self._load = np.zeros(6)  # normal force per foot, last substep
+        self._feet = FeetContacts(FOOT_RADIUS_M, TOTAL_MASS_KG * GRAVITY)
+        self._load = [0.0] * 6  # normal force per foot, last substep
         self._t = 0.0
         self._energy = 0.0
         self._current = IDLE_CURRENT_A
@@ -231,8 +234,9 @@ class Robot:
         touch = np.zeros(6, dtype=int)
         for _ in range(n):
             self._substep(sub)
-            force_sum += self._load
-            touch += self._load > ON_GROUND_N
+            load = np.array(self._load)
+            force_sum += load
+            touch += load > ON_GROUND_N
         self._t += dt
         x = self._torso.position.x - self._x0
         self._history.append((self._t, x))
@@ -250,105 +254,42 @@ class Robot:
     def _substep(self, dt: float) -> None:
         servos = self._servos
         servos.step(dt, self._torque)
-        feet_b, jac = leg_kinematics(servos.angle_deg)
-        qdot = np.radians(servos.velocity_deg_s)[_LEG_JOINTS]  # (6, 3)
-        stroke_b = np.einsum("lij,lj->li", jac, qdot)  # foot velocity relative to the torso, body frame
+        legs = _legs(servos.angle_deg.tolist())
+        qdot = np.radians(servos.velocity_deg_s).tolist()
+        # Each foot's velocity relative to the torso (body frame), and the TC sweep's part of it (body x).
+        stroke_b, push = [], []
+        for (_, _, j00, j01, j02, j11, j12, *_), (tc, ctr, fti) in zip(legs, _LEG_JOINT_TUPLES):
+            q0, q1, q2 = qdot[tc], qdot[ctr], qdot[fti]
+            stroke_b.append((j00 * q0 + j02 * q2 + j01 * q1, 0.0 * q0 + j12 * q2 + j11 * q1))
+            push.append(j00 * q0)
         torso = self._torso
         c, s = math.cos(torso.angle), math.sin(torso.angle)
-        rot = np.array([[c, -s], [s, c]])
-        arm = feet_b @ rot.T  # (6, 2) world-frame offsets of the feet from the torso centre
-        px = torso.position.x + arm[:, 0]
-        pz = torso.position.y + arm[:, 1]
-        stroke = stroke_b @ rot.T
-        push = jac[:, 0, 0] * qdot[:, 0]  # the TC sweep's part of the stroke (body x)
-        w = torso.angular_velocity
-        vx = torso.velocity.x - w * arm[:, 1] + stroke[:, 0]
-        vz = torso.velocity.y + w * arm[:, 0] + stroke[:, 1]
+        rot_t = np.array([[c, s], [-s, c]])
+        arm_x, arm_z = (np.array([leg[:2] for leg in legs]) @ rot_t).T.tolist()  # feet from the torso centre, world
+        stroke_x, stroke_z = (np.array(stroke_b) @ rot_t).T.tolist()
+        (x, z), (vx0, vz0), w = torso.position, torso.velocity, torso.angular_velocity
+        px = [x + a for a in arm_x]
+        pz = [z + a for a in arm_z]
+        vx = [vx0 - w * az + sx for az, sx in zip(arm_z, stroke_x)]
+        vz = [vz0 + w * ax + sz for ax, sz in zip(arm_x, stroke_z)]
+        ground = self._ground
+        height = [ground.surface_at(fx, fz, FOOT_RADIUS_M) for fx, fz in zip(px, pz)]
+        model = [ground.model_index_at(fx) for fx in px]
 
-        fx, fz, load = self._foot_forces(dt, px, pz, vx, vz, stroke[:, 0], push)
-        self._load = load
-        torso.force = (float(fx.sum()), float(fz.sum()))
-        torso.torque = float((arm[:, 0] * fz - arm[:, 1] * fx).sum())
+        fx, fz, self._load = self._feet.advance(dt, height, model, px, pz, vx, vz, stroke_x, push)
+        torso.force = (_sum(fx), _sum(fz))
+        torso.torque = _sum([ax * f_z - az * f_x for ax, az, f_x, f_z in zip(arm_x, arm_z, fx, fz)])
         # The legs hold the feet against the ground forces: torque = Jᵀ · (−F) in the body frame.
-        f_body = -np.stack([c * fx + s * fz, -s * fx + c * fz], axis=1)
-        torque = np.zeros(len(MOTOR_NAMES))
-        torque[_LEG_JOINTS] = np.einsum("lij,li->lj", jac, f_body)
-        self._torque = torque
+        torque = [0.0] * len(MOTOR_NAMES)
+        for (_, _, j00, j01, j02, j11, j12, *_), joints, f_x, f_z in zip(legs, _LEG_JOINT_TUPLES, fx, fz):
+            b0, b1 = -(c * f_x + s * f_z), -(-s * f_x + c * f_z)
+            torque[joints[0]], torque[joints[1]], torque[joints[2]] = (
+                j00 * b0 + 0.0 * b1, j01 * b0 + j11 * b1, j02 * b0 + j12 * b1)
+        self._torque = np.array(torque)
         self._space.step(dt)
-        current = IDLE_CURRENT_A + float(servos.current_A(torque).sum())
+        current = IDLE_CURRENT_A + float(servos.current_A(self._torque).sum())
         self._current = min(current, MAX_CURRENT_A)
         self._energy += self._current * SUPPLY_V * dt
-
-    def _foot_forces(self, dt: float, px: np.ndarray, pz: np.ndarray, vx: np.ndarray, vz: np.ndarray,
-                     stroke_x: np.ndarray, push: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Ground forces on the feet (world frame) and each foot's normal load: three float64 (6,)."""
-        height = self._ground.surface_under(px, pz, FOOT_RADIUS_M)
-        model = self._ground.model_index(px)
-        bottom = pz - FOOT_RADIUS_M
-        sink = self._sink
-        # Lifted clear of the soil: the next touch-down makes a new footprint.
-        sink[(~self._in_contact) & (bottom > height)] = 0.0
-
-        # -- normal contact on the top of the cell, with plastic sinkage --
-        bearing = _P["bearing_N_m"][model]
-        sink_max = _P["sink_max_m"][model]
-        k_ground = _P["stiffness_N_m"][model]
-        k = 1.0 / (1.0 / FOOT_STIFFNESS_N_M + 1.0 / k_ground)  # pad and ground in series
-        pen = height - sink - bottom
-        yielding = (pen > 0) & np.isfinite(bearing) & (sink < sink_max)
-        if yielding.any():
-            ky, b = k[yielding], bearing[yielding]
-            give = np.maximum((ky * pen[yielding] - b * sink[yielding]) / (ky + b), 0.0)
-            give = np.minimum(give, sink_max[yielding] - sink[yielding])
-            sink[yielding] += give
-            pen[yielding] -= give
-        pad = np.where(pen > 0, np.maximum(k * pen - FOOT_DAMPING_N_S_M * vz, 0.0), 0.0)
-        plunger = PLUNGER_N * np.minimum(np.maximum(pen / PLUNGER_M + 1.0, 0.0), 1.0)
-        touching = plunger > 0
-        fn = pad + plunger
-
-        # -- tangential: stick–slip to the anchor, soil flowing back under a pushing foot --
-        new = touching & ~self._in_contact
-        anchor = self._anchor_x
-        anchor[new] = px[new]
-        weight = TOTAL_MASS_KG * GRAVITY
-        # A loaded foot's sweep shears the soil; the soil responds to its rate over SHEAR_TIME_S.
-        rate = self._shear_rate
-        rate += min(dt / SHEAR_TIME_S, 1.0) * (np.where(pad > 0, np.abs(push), 0.0) - rate)
-        speed = rate
-        # Soil sheared past its yield by a fast sweep stays loosened under the footprint until the foot lifts.
-        loose = self._loosened
-        loose[~touching | new] = 0.0
-        sheared = _P["slip_per_speed_s_m"][model] * np.maximum(speed - _P["slip_onset_m_s"][model], 0.0)
-        sheared = np.where(touching, np.minimum(sheared, _P["slip_max"][model]), 0.0)
-        np.maximum(loose, sheared, out=loose)
-        # Repeated fast sweeps loosen the bed the robot stands on: every footprint in it starts loosened.
-        self._bed += min(dt / BED_TIME_S, 1.0) * (float(sheared.max()) - self._bed)
-        np.maximum(loose, np.where(touching & np.isfinite(bearing), self._bed, 0.0), out=loose)
-        slip = np.minimum(_P["slip_max"][model], loose + _P["slip_per_load"][model] * fn / weight)
-        flow = np.where(touching, slip * stroke_x * dt, 0.0)
-        anchor += flow
-        # Damping acts on the foot's speed over its anchor (the soil under it may be flowing).
-        ft = -ANCHOR_STIFFNESS_N_M * (px - anchor) - ANCHOR_DAMPING_N_S_M * (vx - flow / dt)
-        limit = _P["friction"][model] * (1.0 - loose) * fn  # loosened soil has lost its shear strength
-        sliding = touching & (np.abs(ft) > limit)
-        ft = np.where(touching, np.minimum(np.maximum(ft, -limit), limit), 0.0)
-        moved = np.where(sliding, px + ft / ANCHOR_STIFFNESS_N_M - anchor, 0.0)
-        anchor[sliding] += moved[sliding]
-        dig = _P["dig_per_m"][model] * (np.abs(moved) + np.abs(flow))
-        sink[touching] = np.minimum(sink[touching] + dig[touching], np.maximum(sink_max[touching], sink[touching]))
-        self._in_contact = touching
-        fx, fz, load = ft, fn.copy(), fn.copy()
-
-        # -- drag: stems, and soil ploughed by a submerged foot moving forward or up --
-        depth = np.maximum(height - bottom, 0.0)
-        plough = _P["plough_N_s_m2"][model] * depth
-        fx = fx - plough * np.maximum(vx, 0.0)
-        fz = fz - plough * np.maximum(vz, 0.0)
-        stems = np.where(pz - FOOT_RADIUS_M - height < _P["stem_height_m"][model], _P["drag_N_s_m"][model], 0.0)
-        fx = fx - stems * vx
-        fz = fz - stems * vz
-        return fx, fz, load
 
     def _make_state(self, force: np.ndarray, on_ground: np.ndarray) -> BodyState:
         torso = self._torso
@@ -369,6 +310,6 @@ class Robot:
             energy_J=self._energy,
             terrain=segment.terrain,
             group=segment.group,
-            sinkage_m=self._sink.copy(),
+            sinkage_m=np.array(self._feet.sink),
         )
 

@@ -17,7 +17,7 @@ What a foot feels, per group (the parameters are GroundModel fields):
   its stroke. A sweep faster than slip_onset loosens the footprint (slip
   grows with the excess speed, kept until the foot lifts, and the footprint
   loses that fraction of its friction); repeated fast sweeps loosen the bed
-  for every foot (emulator.body.BED_TIME_S); load adds slip too. A foot below
+  for every foot (emulator.contact.BED_TIME_S); load adds slip too. A foot below
   the undisturbed surface ploughs: drag ∝ depth · speed when it moves forward
   or up (lift work, bulldozing).
 - rough: gravel, a granular bed like the loose ground's but coarser: its
@@ -31,7 +31,7 @@ What a foot feels, per group (the parameters are GroundModel fields):
 from __future__ import annotations
 
 import math
-from dataclasses import astuple, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import pymunk
@@ -99,12 +99,6 @@ GROUND_MODELS: dict[str, GroundModel] = {
     "vegetated": GroundModel("vegetated", friction=1.0, drag_N_s_m=2.0, stem_height_m=0.05),
 }
 MODEL_ORDER: tuple[str, ...] = tuple(GROUND_MODELS)
-#: Every GroundModel field but the group name, stacked: name -> float64 (len(MODEL_ORDER),).
-MODEL_PARAMS: dict[str, np.ndarray] = {
-    f.name: np.array([astuple(GROUND_MODELS[g])[i] for g in MODEL_ORDER], dtype=np.float64)
-    for i, f in enumerate(fields(GroundModel)) if f.name != "group"
-}
-
 
 class Ground:
     """The ground for a course, built chunk by chunk; deterministic for a seed."""
@@ -116,7 +110,7 @@ class Ground:
         self._chunks: set[int] = set()
         self._heights: dict[int, np.ndarray] = {}
         self._first_cell = 0
-        self._cell_model = np.zeros(0, dtype=np.intp)
+        self._cell_model: list[int] = []
 
     def model_at(self, x_m: float) -> GroundModel:
         return GROUND_MODELS[self._course.terrain_at(x_m).group]
@@ -134,9 +128,14 @@ class Ground:
         return self._heights[chunk]
 
     def surface_under(self, x_m: np.ndarray, z_m: np.ndarray, radius_m: float) -> np.ndarray:
-        """Ground height (N,) float64 m under round feet of radius_m centred at x_m, z_m (N,).
+        """Ground height (N,) float64 m under round feet of radius_m centred at x_m, z_m (N,); see surface_at."""
+        return np.array([self.surface_at(x, z, radius_m) for x, z in zip(np.asarray(x_m).tolist(),
+                                                                            np.asarray(z_m).tolist())])
 
-        pymunk casts each foot's circle straight down onto the ground's
+    def surface_at(self, x_m: float, z_m: float, radius_m: float) -> float:
+        """Ground height (m) under a round foot of radius_m centred at x_m, z_m.
+
+        pymunk casts the foot's circle straight down onto the ground's
         segments (inside the built range; −inf where the ground is more than
         CAST_M below the foot's centre); the height is where the circle's
         bottom first touches the cells' line, so a foot between two stones
@@ -144,16 +143,13 @@ class Ground:
         cells' centres (the stones' tops, with no faces for a foot to push on:
         loose stones roll away).
         """
-        heights = np.empty(len(x_m))
-        for i, (x, z) in enumerate(zip(x_m.tolist(), z_m.tolist())):
-            hit = self._space.segment_query_first((x, z + CAST_M), (x, z - CAST_M), radius_m, _ONLY_GROUND)
-            heights[i] = -math.inf if hit is None else z + CAST_M * (1.0 - 2.0 * hit.alpha) - radius_m - SEGMENT_RADIUS_M
-        return heights
+        hit = self._space.segment_query_first((x_m, z_m + CAST_M), (x_m, z_m - CAST_M), radius_m, _ONLY_GROUND)
+        return -math.inf if hit is None else z_m + CAST_M * (1.0 - 2.0 * hit.alpha) - radius_m - SEGMENT_RADIUS_M
 
-    def model_index(self, x_m: np.ndarray) -> np.ndarray:
-        """Index (N,) int into MODEL_ORDER of the ground model of the cells at x_m (N,) float64 m."""
-        u = np.asarray(x_m) / CELL_M - self._first_cell
-        return self._cell_model[np.minimum(np.maximum(u.astype(np.intp), 0), len(self._cell_model) - 1)]
+    def model_index_at(self, x_m: float) -> int:
+        """Index into MODEL_ORDER of the ground model of the cell at x_m (m; clamped to the built cells)."""
+        u = int(x_m / CELL_M - self._first_cell)
+        return self._cell_model[min(max(u, 0), len(self._cell_model) - 1)]
 
     def ensure(self, x_min: float, x_max: float) -> None:
         """Build every chunk overlapping [x_min, x_max]."""
@@ -165,7 +161,7 @@ class Ground:
             lo, hi = min(self._chunks), max(self._chunks)
             self._first_cell = lo * _CELLS_PER_CHUNK
             xs = (np.arange((hi - lo + 1) * _CELLS_PER_CHUNK) + self._first_cell + 0.5) * CELL_M
-            self._cell_model = np.array([self._model_index(x) for x in xs], dtype=np.intp)
+            self._cell_model = [self._model_index(x) for x in xs.tolist()]
 
     def _build(self, chunk: int) -> None:
         """The chunk's ground line: pymunk segments through the cells' centres."""

@@ -154,9 +154,9 @@ def test_the_body_steps_the_recorded_frames_to_the_same_state_bit_for_bit(refere
 
 
 def test_the_check_sees_a_change_of_the_physics(reference, monkeypatch):
-    import emulator.body
+    import emulator.contact
 
-    monkeypatch.setattr(emulator.body, "FOOT_DAMPING_N_S_M", emulator.body.FOOT_DAMPING_N_S_M * (1 + 1e-12))
+    monkeypatch.setattr(emulator.contact, "FOOT_DAMPING_N_S_M", emulator.contact.FOOT_DAMPING_N_S_M * (1 + 1e-12))
     digests = run_in_process(reference["frames"][:60])
     assert (digests != reference["digests"][:60]).any()
 
