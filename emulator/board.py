@@ -39,14 +39,15 @@ REPLY_LEN = N_CHANNELS + 1
 #: Bytes after a sensor request that are skipped as junk: the original driver
 #: sent its request as a 100-byte buffer, of which only the first 2 mean anything.
 MAX_REQUEST_JUNK = 100 - REQUEST_LEN
+_SYNC_BYTE = bytes([SYNC])
 
 
-class ProtocolError(EmulatorError):
+class BoardProtocolError(EmulatorError):
     """The board side was used wrongly (not raised for bad bytes from the host)."""
 
 
 @dataclass(frozen=True)
-class MotorFrame:
+class ReceivedMotorFrame:
     """A well-formed motor frame. `ports`: the 32 port bytes; `end`: stream offset after it."""
 
     ports: bytes
@@ -76,7 +77,7 @@ class Junk:
     end: int
 
 
-Event = MotorFrame | SensorRequest | Garbage | Junk
+Event = ReceivedMotorFrame | SensorRequest | Garbage | Junk
 
 
 class BoardProtocol:
@@ -130,7 +131,7 @@ class BoardProtocol:
                 if status:
                     flush(i)
                     i += MOTOR_FRAME_LEN
-                    events.append(MotorFrame(bytes(buf[i - N_PORTS - 1 : i - 1]), self._offset + i))
+                    events.append(ReceivedMotorFrame(bytes(buf[i - N_PORTS - 1 : i - 1]), self._offset + i))
                     self._junk_left = 0
                     continue
             elif head == SENSOR_START and not self._junk_left:
@@ -161,10 +162,10 @@ class BoardProtocol:
         """The 33 reply bytes for sensor channels 1..32 (shape (32,), values 0..255)."""
         raw = np.asarray(bytearray(channels) if isinstance(channels, bytes) else channels)
         if raw.shape != (N_CHANNELS,):
-            raise ProtocolError(f"a reply carries {N_CHANNELS} channels, got shape {raw.shape}")
-        if raw.min() < 0 or raw.max() > 255:
-            raise ProtocolError("sensor channels must be bytes (0..255)")
-        return raw.astype(np.uint8).tobytes() + bytes([SYNC])
+            raise BoardProtocolError(f"a reply carries {N_CHANNELS} channels, got shape {raw.shape}")
+        if raw.dtype != np.uint8 and (raw.min() < 0 or raw.max() > 255):
+            raise BoardProtocolError("sensor channels must be bytes (0..255)")
+        return raw.astype(np.uint8).tobytes() + _SYNC_BYTE
 
 
 def _frame_status(buf: bytearray, i: int) -> bool | None:

@@ -80,6 +80,8 @@ STANDING_DEG = np.array(
     [25.0, -5.0, -35.0] * 2 + [45.0] * 6 + [-125.0] * 6 + [0.0]
 )
 SPEED_WINDOW_S = 1.0
+#: Robot.ground_profile's default reach either side of the body (legs reach about ±0.25 m).
+DRAWN_GROUND_HALF_WIDTH_M = 0.4
 #: A foot is on the ground when its normal force exceeds this (N, half the
 #: plunger's travel) for most of a step.
 ON_GROUND_N = PLUNGER_N / 2
@@ -129,6 +131,15 @@ def leg_kinematics(joint_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     feet = np.array([leg[:2] for leg in legs])
     jac = np.array([[leg[2:5], (0.0, *leg[5:7])] for leg in legs])
     return feet, jac
+
+
+def leg_points_world(state: BodyState) -> np.ndarray:
+    """leg_points of a state moved to the course frame (x from the start, z up, m): (6, 4, 2) float64."""
+    pitch = math.radians(state.pitch_deg)
+    c, s = math.cos(pitch), math.sin(pitch)
+    body = leg_points(state.joint_deg)
+    return np.stack([state.x_m + c * body[..., 0] - s * body[..., 1],
+                     state.z_m + s * body[..., 0] + c * body[..., 1]], axis=-1)
 
 
 def leg_points(joint_deg: np.ndarray) -> np.ndarray:
@@ -248,6 +259,12 @@ class Robot:
     @property
     def state(self) -> BodyState:
         return self._state
+
+    def ground_profile(self, half_width_m: float = DRAWN_GROUND_HALF_WIDTH_M) -> list[tuple[float, float]]:
+        """The ground line (x, z) m around the body, x from the course start (see Ground.profile)."""
+        x = self._state.x_m
+        return [(gx - self._x0, gz) for gx, gz in
+                self._ground.profile(x + self._x0 - half_width_m, x + self._x0 + half_width_m)]
 
     # -- physics ----------------------------------------------------------
 

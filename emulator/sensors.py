@@ -51,7 +51,7 @@ UNCONNECTED_BYTE = 1
 
 
 @dataclass(frozen=True)
-class SensorReading:
+class SensorReply:
     """The physical values the board measures (what `SensorEncoder` encodes)."""
 
     step: int
@@ -62,12 +62,12 @@ class SensorReading:
 
 def current_to_byte(current_a: float) -> int:
     """Raw current byte for a current in amperes (the Zap 25 scaling inverted)."""
-    volts = current_a / CURRENT_A_PER_V + 2.5
-    return int(np.clip(round(volts * 256 / 5), 1, 255))
+    volts = float(current_a) / CURRENT_A_PER_V + 2.5
+    return min(max(round(volts * 256 / 5), 1), 255)
 
 
 class SensorEncoder:
-    """Turns a `SensorReading` into the 32 channel bytes of a reply."""
+    """Turns a `SensorReply` into the 32 channel bytes of a reply."""
 
     def __init__(self, seed: int = 0) -> None:
         self.seed = seed
@@ -86,17 +86,17 @@ class SensorEncoder:
             noisy[ch - 1] = True
         self._base = base
         self._noisy = noisy
+        self._foot_scaling = tuple((FOOT_CHANNELS[leg][0] - 1, *FOOT_CHANNELS[leg][1:]) for leg in LEG_NAMES)
 
-    def encode(self, reading: SensorReading) -> np.ndarray:
+    def encode(self, reading: SensorReply) -> np.ndarray:
         """Channel bytes, shape (32,) uint8, channel k at index k − 1."""
         raw = self._base.copy()
-        force = np.asarray(reading.foot_force_N, dtype=np.float64)
-        for leg, f_n in zip(LEG_NAMES, force, strict=True):
-            ch, offset, span = FOOT_CHANNELS[leg]
-            raw[ch - 1] = offset + span * min(max(f_n / FOOT_FULL_SCALE_N, 0.0), 1.0)
+        force = np.asarray(reading.foot_force_N, dtype=np.float64).tolist()
+        for (index, offset, span), f_n in zip(self._foot_scaling, force, strict=True):
+            raw[index] = offset + span * min(max(f_n / FOOT_FULL_SCALE_N, 0.0), 1.0)
         raw[INCLINE_Y_CHANNEL - 1] = 128 + INCLINE_BYTES_PER_DEG * reading.pitch_deg
         raw[INCLINE_X_CHANNEL - 1] = 128
         raw[CURRENT_CHANNEL - 1] = current_to_byte(reading.current_A)
         rng = np.random.default_rng([self.seed, reading.step])
         raw += np.where(self._noisy, rng.integers(-1, 2, N_CHANNELS), 0)
-        return np.clip(np.rint(raw), 1, 255).astype(np.uint8)
+        return np.minimum(np.maximum(np.rint(raw), 1.0), 255.0).astype(np.uint8)

@@ -17,7 +17,12 @@ Start-up lines on stdout, one `<key> <value>` per line, flushed, in this order
     ready
 
 Later lines: `disconnected <t_s>` when --disconnect-at fires, and
-`stopped <steps>` on a clean exit.
+`stopped <steps>` on a clean exit (within a fraction of a second of the
+signal, even mid-reply).
+
+One emulator per link: the server holds an exclusive lock on `.<link
+name>.lock` beside the link while it runs; a second one on the same path
+exits with an error instead of taking the link over.
 
 Time: in lockstep each well-formed motor frame advances the physics by one
 control period (0.0372 s); in realtime the physics steps every 0.0372 s of
@@ -26,14 +31,21 @@ the state after the last step. With wire time (default) each byte costs
 10/57600 s on the line in each direction, bytes queue behind each other, and
 a reply is complete no earlier than a real 57600 baud 8N1 line would allow
 (in realtime mode a frame also takes effect only once it has arrived; in
-lockstep the physics runs while the frame is still "on the wire").
+lockstep the physics runs while the frame is still "on the wire"). Bytes the
+host writes faster than the line carries them wait in the board's receive
+buffer (RX_BUFFER_BYTES); what does not fit is dropped and counted
+(`rx_dropped_bytes` in the truth, a warning in the log), as on a real UART,
+so a flood of bytes is never replayed for minutes.
 """
 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import logging
+import math
 import os
+import select
 import selectors
 import signal
 import termios
@@ -45,12 +57,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from emulator.board import REPLY_LEN, BoardProtocol, Garbage, Junk, MotorFrame, SensorRequest
+from emulator.board import REPLY_LEN, BoardProtocol, Garbage, Junk, ReceivedMotorFrame, SensorRequest
 from emulator.camera import CAMERA_AHEAD_M, CameraView
 from emulator.errors import EmulatorError
 from emulator.faults import FaultInjector, FaultSpec, merge, parse_stuck_servo, spec_from_table
-from emulator.sensors import SensorEncoder, SensorReading
-from emulator.truth import TruthWriter, truth_record
+from emulator.sensors import SensorEncoder, SensorReply
+from emulator.truth import TruthWriter, truth_line
 from emulator.wiring import bytes_to_degrees
 
 if TYPE_CHECKING:
@@ -65,6 +77,12 @@ BAUD = 57600
 BYTE_S = 10 / BAUD
 #: In realtime mode, a backlog of more steps than this is dropped (time slips).
 MAX_CATCH_UP_STEPS = 10
+#: With wire time: bytes received but not yet through the 57600 baud line that the
+#: board buffers (its firmware's receive ring); more are dropped. Room for a control
+#: step's traffic with the original driver's 100-byte request buffer (34 + 100 bytes).
+RX_BUFFER_BYTES = 256
+#: Most bytes taken from the pty per read, so a flood never starves the stop signal.
+READ_CHUNK_BYTES = 4096
 
 
 class PtyLink:
@@ -76,6 +94,7 @@ class PtyLink:
             raise EmulatorError(f"--link {link}: folder {link.parent} does not exist")
         if link.exists() and not link.is_symlink():
             raise EmulatorError(f"--link {link}: exists and is not a symlink; choose another path")
+        self._lock = LinkLock(link)
         self.master, self._slave = os.openpty()
         # The board holds the slave open too: its raw settings survive clients
         # coming and going, and the master never reads EIO between clients.
@@ -93,22 +112,17 @@ class PtyLink:
             os.replace(tmp, link)
         except OSError as exc:
             self._close_fds()
+            self._lock.release()
             raise EmulatorError(f"--link {link}: cannot create the link: {exc}") from None
         self.link = link
         self.open = True
 
     def read(self) -> bytes:
-        """Everything the host has sent so far (may be empty)."""
-        chunks = []
-        while True:
-            try:
-                chunk = os.read(self.master, 4096)
-            except BlockingIOError:
-                break
-            if not chunk:
-                break
-            chunks.append(chunk)
-        return b"".join(chunks)
+        """What the host has sent so far, at most READ_CHUNK_BYTES (may be empty)."""
+        try:
+            return os.read(self.master, READ_CHUNK_BYTES)
+        except BlockingIOError:
+            return b""
 
     def write(self, data: bytes) -> None:
         """Send bytes; what the host's full input buffer cannot take is lost, as on a UART."""
@@ -137,14 +151,64 @@ class PtyLink:
                 self.link.unlink()
         except OSError:
             pass
+        self._lock.release()
+
+
+class LinkLock:
+    """An exclusive lock on `.<name>.lock` beside a link path, so two emulators never share a link.
+
+    The lock file is removed while still locked on release; a process that
+    locked a file already unlinked this way sees another inode at the path
+    and tries again.
+    """
+
+    def __init__(self, link: Path) -> None:
+        self.path = link.with_name(f".{link.name}.lock")
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise EmulatorError(f"--link {link}: cannot create the lock file {self.path}: {exc}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise EmulatorError(f"--link {link}: another emulator (pid {holder}) is serving this link;"
+                                    " stop it or choose another path") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd: int | None = fd
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            self.path.unlink()
+        except OSError:
+            pass
+        os.close(self._fd)  # closing drops the lock
+        self._fd = None
 
 
 class BoardServer:
     """The pty loop around BoardProtocol, the body, sensors, faults and truth."""
 
     def __init__(self, link: PtyLink, robot: Robot, course: Course, *, period_s: float, lockstep: bool, wire_time: bool,
-                 faults: FaultInjector, encoder: SensorEncoder, truth: TruthWriter | None) -> None:
+                 faults: FaultInjector, encoder: SensorEncoder, truth: TruthWriter | None, stop_fd: int) -> None:
+        from emulator.body import leg_points_world
+
+        self._leg_points = leg_points_world
         self.link = link
+        self.stop_fd = stop_fd
+        self.stopping = False
         self.period_s = period_s
         self.robot = robot
         self.course = course
@@ -157,6 +221,8 @@ class BoardServer:
         self.steps = 0
         self.frames = 0
         self.garbage_bytes = 0
+        self.rx_dropped_bytes = 0
+        self._drops_logged = 0
         self.stuck: list[str] = []
         self.command_deg = np.array(robot.state.joint_deg, dtype=np.float64)
         self.disconnected = False
@@ -173,10 +239,10 @@ class BoardServer:
         ahead = state.x_m + CAMERA_AHEAD_M
         return CameraView(self.steps, ahead, state.speed_m_s, self.course.terrain_at(ahead).terrain)
 
-    def run(self, stop_fd: int) -> None:
-        """Serve until a byte arrives on stop_fd."""
+    def run(self) -> None:
+        """Serve until a byte arrives on the stop fd."""
         sel = selectors.DefaultSelector()
-        sel.register(stop_fd, selectors.EVENT_READ, "stop")
+        sel.register(self.stop_fd, selectors.EVENT_READ, "stop")
         sel.register(self.link.master, selectors.EVENT_READ, "pty")
         period = self.period_s
         next_step = time.monotonic() + period
@@ -190,6 +256,8 @@ class BoardServer:
                     data = self.link.read()
                     if data:
                         self._on_bytes(data, time.monotonic())
+                    if self.stopping:
+                        return
                 if clocked:
                     now = time.monotonic()
                     if now - next_step > MAX_CATCH_UP_STEPS * period:
@@ -198,21 +266,26 @@ class BoardServer:
                     while now >= next_step and not self.disconnected:
                         self._step()
                         next_step += period
+                    if self.stopping:
+                        return
                 if self.disconnected and self.link.master in sel.get_map():
                     sel.unregister(self.link.master)
         finally:
             sel.close()
 
     def _on_bytes(self, data: bytes, t_read: float) -> None:
+        data = self._into_rx_buffer(data, t_read)
         data = self.faults.corrupt(data)
         start = max(self._rx_end, t_read)
         first = self.protocol.bytes_received
         self._rx_end = start + len(data) * self.byte_s
         for event in self.protocol.receive_data(data):
             arrival = start + (event.end - first) * self.byte_s
-            if isinstance(event, MotorFrame):
+            if isinstance(event, ReceivedMotorFrame):
                 if not self.lockstep:  # in lockstep only the replies' timing shows
-                    _sleep_until(arrival)
+                    self._wait_until(arrival)
+                if self.stopping:
+                    return
                 self._on_frame(event)
             elif isinstance(event, SensorRequest):
                 self._on_request(arrival)
@@ -221,12 +294,33 @@ class BoardServer:
                 log.info("skipped %d garbage bytes", event.n_bytes)
             elif isinstance(event, Junk):
                 log.debug("skipped %d bytes after a sensor request", event.n_bytes)
-            if self.disconnected:
+            if self.disconnected or self.stopping:
                 return
         # Everything the host had written is read: a request's junk tail is over.
         self.protocol.line_idle()
 
-    def _on_frame(self, frame: MotorFrame) -> None:
+    def _into_rx_buffer(self, data: bytes, t_read: float) -> bytes:
+        """The part of data the board's receive buffer takes at t_read; the rest is dropped and counted."""
+        if not self.byte_s:
+            return data
+        waiting = max(0.0, self._rx_end - t_read) / self.byte_s  # bytes still on their way through the line
+        room = max(0, RX_BUFFER_BYTES - math.ceil(waiting - 1e-9))
+        if len(data) <= room:
+            return data
+        self.rx_dropped_bytes += len(data) - room
+        if self.rx_dropped_bytes >= 2 * self._drops_logged:  # 1, 2, 4, ... so a flood logs a few lines
+            log.warning("receive buffer full: %d bytes dropped so far (the host writes faster than %d baud)",
+                        self.rx_dropped_bytes, BAUD)
+            self._drops_logged = self.rx_dropped_bytes
+        return data[:room]
+
+    def _wait_until(self, t: float) -> None:
+        """Sleep until monotonic time t, or until the stop signal (then `stopping` is set)."""
+        delay = t - time.monotonic()
+        if delay > 0 and select.select([self.stop_fd], [], [], delay)[0]:
+            self.stopping = True
+
+    def _on_frame(self, frame: ReceivedMotorFrame) -> None:
         self.frames += 1
         self.command_deg = bytes_to_degrees(frame.ports)
         self.robot.set_targets(self.command_deg)
@@ -238,10 +332,12 @@ class BoardServer:
             log.info("fault: dropped the reply to a sensor request")
             return
         state = self.robot.state
-        reading = SensorReading(self.steps, state.foot_force_N, state.current_A, state.pitch_deg)
+        reading = SensorReply(self.steps, state.foot_force_N, state.current_A, state.pitch_deg)
         reply = self.faults.corrupt(self.protocol.reply(self.encoder.encode(reading)))
         done = max(arrival, self._tx_end) + REPLY_LEN * self.byte_s + self.faults.reply_delay_s()
-        _sleep_until(done)
+        self._wait_until(done)
+        if self.stopping:
+            return
         self._tx_end = done
         self.link.write(reply)
 
@@ -255,18 +351,13 @@ class BoardServer:
         state = self.robot.state
         self._view = self._camera_view()
         if self.truth is not None:
-            self.truth.write(truth_record(self.steps, state, self._view.terrain, self.command_deg,
-                                          self.frames, self.garbage_bytes, self.stuck))
+            self.truth.write(truth_line(self.steps, state, self._view.terrain, self.command_deg, self.frames,
+                                        self.garbage_bytes, self.rx_dropped_bytes, self.stuck,
+                                        self._leg_points(state), self.robot.ground_profile()))
         if self.faults.disconnect_due(state.t_s):
             self.link.close()
             self.disconnected = True
             print(f"disconnected {state.t_s:.4f}", flush=True)
-
-
-def _sleep_until(t: float) -> None:
-    delay = t - time.monotonic()
-    if delay > 0:
-        time.sleep(delay)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -347,7 +438,7 @@ def _main(args: argparse.Namespace) -> int:
         truth = TruthWriter(args.truth) if args.truth is not None else None
         server = BoardServer(link, robot, course, period_s=CONTROL_PERIOD_S, lockstep=args.mode == "lockstep",
                              wire_time=args.wire_time, faults=FaultInjector(spec, args.seed),
-                             encoder=SensorEncoder(args.seed), truth=truth)
+                             encoder=SensorEncoder(args.seed), truth=truth, stop_fd=stop_r)
         lines = [f"link {link.link}", f"pty {link.slave_name}", f"mode {args.mode}",
                  f"wire_time {'on' if args.wire_time else 'off'}"]
         if renderer is not None:
@@ -358,7 +449,9 @@ def _main(args: argparse.Namespace) -> int:
         if truth is not None:
             lines.append(f"truth {truth.path.absolute()}")
         print("\n".join(lines + ["ready"]), flush=True)
-        server.run(stop_r)
+        server.run()
+        if server.rx_dropped_bytes:
+            log.warning("receive buffer overflowed: %d bytes dropped in all", server.rx_dropped_bytes)
         print(f"stopped {server.steps}", flush=True)
         return 0
     finally:

@@ -151,6 +151,17 @@ class Ground:
         u = int(x_m / CELL_M - self._first_cell)
         return self._cell_model[min(max(u, 0), len(self._cell_model) - 1)]
 
+    def profile(self, x_min: float, x_max: float) -> list[tuple[float, float]]:
+        """The ground line's corners (x, z) m from the last cell centre at or before x_min to the
+        first at or after x_max: the centres where its slope changes (flat runs merged)."""
+        first, last = math.floor(x_min / CELL_M - 0.5), math.ceil(x_max / CELL_M - 0.5)
+        points = []
+        for cell in range(first, last + 1):
+            chunk, i = divmod(cell, _CELLS_PER_CHUNK)
+            points.append(((cell + 0.5) * CELL_M, float(self._cell_heights(chunk)[i])))
+        inner = [p for a, p, b in zip(points, points[1:], points[2:]) if not a[1] == p[1] == b[1]]
+        return [points[0], *inner, points[-1]] if len(points) > 1 else points
+
     def ensure(self, x_min: float, x_max: float) -> None:
         """Build every chunk overlapping [x_min, x_max]."""
         new = [c for c in range(math.floor(x_min), math.floor(x_max) + 1) if c not in self._chunks]

@@ -2,12 +2,14 @@
 
 `--truth FILE.jsonl`: the file is truncated at start, then one JSON object per
 control step is appended and flushed after the step. Fields (lists of six in
-LEG_NAMES order R0 R1 R2 L0 L1 L2; lists of 19 in MOTOR_NAMES order):
+LEG_NAMES order R0 R1 R2 L0 L1 L2; lists of 19 in MOTOR_NAMES order; x is
+the distance from the course start, z the height, in the sagittal plane):
 
 - step (int): steps taken so far, 1 for the first step;
 - t_s: simulated time after the step (step · 0.0372 s);
-- x_m, z_m: torso position (forward distance from the start, height);
-- pitch_deg: torso pitch, nose up positive;
+- x_m, z_m: torso centre (forward distance from the start, height);
+- pitch_deg: torso pitch, nose up positive (the torso is a box of
+  emulator.body.TORSO_LENGTH_M × TORSO_HEIGHT_M around x_m, z_m);
 - speed_m_s: forward speed averaged over the last second;
 - foot_force_N (6): contact force on each foot, averaged over the step;
 - foot_on_ground (6, bool): foot touching the ground for most of the step;
@@ -20,12 +22,24 @@ LEG_NAMES order R0 R1 R2 L0 L1 L2; lists of 19 in MOTOR_NAMES order):
   standing pose until the first frame);
 - frames (int): well-formed motor frames received so far;
 - garbage_bytes (int): received bytes that started no well-formed message;
-- stuck (list of str): servos stuck by fault injection so far.
+- rx_dropped_bytes (int): bytes lost because the board's receive buffer
+  was full (emulator.serve.RX_BUFFER_BYTES; only with wire time);
+- stuck (list of str): servos stuck by fault injection so far;
+- legs_xz (6 × 4 × [x, z]): each leg's joints, for drawing it: the TC joint
+  on the torso, the CTr joint (coxa end), the FTi joint (knee), the foot
+  centre (a circle of emulator.body.FOOT_RADIUS_M);
+- ground_xz (list of [x, z]): the undisturbed ground line under the robot,
+  emulator.body.DRAWN_GROUND_HALF_WIDTH_M either side of x_m, as corner
+  points (straight between them).
+
+Floats carry 6 decimals. A line is formatted from one precompiled template
+(no per-value rounding or dict building), since it is written every step.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import IO, Any
 
@@ -33,33 +47,46 @@ import numpy as np
 
 from emulator.errors import EmulatorError
 
-
-def _floats(values: np.ndarray) -> list[float]:
-    return [round(float(v), 6) for v in values]
+_F = "%.6f"
 
 
-def truth_record(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray, frames: int,
-                 garbage_bytes: int, stuck: list[str]) -> dict[str, Any]:
-    """One truth line's object from a body state (emulator.body.BodyState)."""
-    return {
-        "step": step,
-        "t_s": round(float(state.t_s), 6),
-        "x_m": round(float(state.x_m), 6),
-        "z_m": round(float(state.z_m), 6),
-        "pitch_deg": round(float(state.pitch_deg), 6),
-        "speed_m_s": round(float(state.speed_m_s), 6),
-        "foot_force_N": _floats(state.foot_force_N),
-        "foot_on_ground": [bool(v) for v in state.foot_on_ground],
-        "terrain": state.terrain,
-        "group": state.group,
-        "camera_terrain": camera_terrain,
-        "current_A": round(float(state.current_A), 6),
-        "energy_J": round(float(state.energy_J), 6),
-        "joint_deg": _floats(state.joint_deg),
-        "command_deg": _floats(command_deg),
-        "frames": frames,
-        "garbage_bytes": garbage_bytes,
-        "stuck": list(stuck),
+def _list(n: int, item: str = _F) -> str:
+    return "[" + ",".join([item] * n) + "]"
+
+
+#: Every numeric and boolean field, in the order of the line; strings go in by name.
+_TEMPLATE = (
+    '{"step":%d,"t_s":' + _F + ',"x_m":' + _F + ',"z_m":' + _F + ',"pitch_deg":' + _F
+    + ',"speed_m_s":' + _F + ',"foot_force_N":' + _list(6) + ',"foot_on_ground":' + _list(6, "%s")
+    + ',"terrain":%(terrain)s,"group":%(group)s,"camera_terrain":%(camera_terrain)s'
+    + ',"current_A":' + _F + ',"energy_J":' + _F + ',"joint_deg":' + _list(19) + ',"command_deg":' + _list(19)
+    + ',"frames":%d,"garbage_bytes":%d,"rx_dropped_bytes":%d,"stuck":%(stuck)s'
+    + ',"legs_xz":' + _list(6, _list(4, "[" + _F + "," + _F + "]")) + ',"ground_xz":%(ground)s}\n'
+)
+#: The template with its named (string) fields escaped, for the first, positional pass.
+_NUMBERS = _TEMPLATE.replace("%(", "%%(")
+_POINT = "[" + _F + "," + _F + "]"
+_NON_FINITE = re.compile(r"\b(nan|inf)\b")
+
+
+def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray, frames: int,
+               garbage_bytes: int, rx_dropped_bytes: int, stuck: list[str], legs_xz: np.ndarray,
+               ground_xz: list[tuple[float, float]]) -> str:
+    """One truth line (JSON, newline-terminated) from a body state (emulator.body.BodyState).
+
+    legs_xz: (6, 4, 2) float64 (emulator.body.leg_points_world); ground_xz:
+    emulator.body.Robot.ground_profile.
+    """
+    values = (step, state.t_s, state.x_m, state.z_m, state.pitch_deg, state.speed_m_s,
+              *state.foot_force_N.tolist(), *("true" if v else "false" for v in state.foot_on_ground.tolist()),
+              state.current_A, state.energy_J, *state.joint_deg.tolist(), *np.asarray(command_deg).tolist(),
+              frames, garbage_bytes, rx_dropped_bytes, *np.asarray(legs_xz).ravel().tolist())
+    # nan or inf (no key is one of these words): written as Python's json module writes them
+    numbers = _NON_FINITE.sub(lambda m: "NaN" if m.group(1) == "nan" else "Infinity", _NUMBERS % values)
+    return numbers % {
+        "terrain": json.dumps(state.terrain), "group": json.dumps(state.group),
+        "camera_terrain": json.dumps(camera_terrain), "stuck": json.dumps(list(stuck)),
+        "ground": "[" + ",".join([_POINT % p for p in ground_xz]) + "]",
     }
 
 
@@ -73,8 +100,8 @@ class TruthWriter:
             raise EmulatorError(f"cannot write the truth file {path}: {exc}") from None
         self.path = path
 
-    def write(self, record: dict[str, Any]) -> None:
-        self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
+    def write(self, line: str) -> None:
+        self._file.write(line)
         self._file.flush()
 
     def close(self) -> None:

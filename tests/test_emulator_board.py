@@ -14,12 +14,12 @@ from emulator.board import (
     BoardProtocol,
     Garbage,
     Junk,
-    MotorFrame,
-    ProtocolError,
+    ReceivedMotorFrame,
+    BoardProtocolError,
     SensorRequest,
 )
 from emulator.joints import LEG_NAMES, MOTOR_KINDS, MOTOR_NAMES, command_to_degrees
-from emulator.sensors import FOOT_FULL_SCALE_N, SensorEncoder, SensorReading, current_to_byte
+from emulator.sensors import FOOT_FULL_SCALE_N, SensorEncoder, SensorReply, current_to_byte
 from emulator.wiring import (
     BYTE_AT_MINUS,
     BYTE_AT_PLUS,
@@ -62,7 +62,7 @@ def test_motor_frame_and_request_parse():
     proto = BoardProtocol()
     ports = neutral_ports()
     events = proto.receive_data(frame(ports) + REQUEST)
-    assert events == [MotorFrame(ports, 34), SensorRequest(36)]
+    assert events == [ReceivedMotorFrame(ports, 34), SensorRequest(36)]
 
 
 def test_frame_split_across_calls():
@@ -70,7 +70,7 @@ def test_frame_split_across_calls():
     data = frame(neutral_ports())
     assert proto.receive_data(data[:10]) == []
     assert proto.receive_data(data[10:33]) == []
-    assert proto.receive_data(data[33:]) == [MotorFrame(data[1:33], 34)]
+    assert proto.receive_data(data[33:]) == [ReceivedMotorFrame(data[1:33], 34)]
     assert proto.receive_data(b"\x02") == []
     assert proto.receive_data(b"\x00") == [SensorRequest(36)]
 
@@ -84,7 +84,7 @@ def test_request_junk_tolerated_then_frame_parses():
     assert events == [SensorRequest(2), Junk(98, 100)]
     # the next write is a real frame
     data = frame(neutral_ports())
-    assert proto.receive_data(data) == [MotorFrame(data[1:33], 134)]
+    assert proto.receive_data(data) == [ReceivedMotorFrame(data[1:33], 134)]
 
 
 def test_junk_ends_when_the_line_goes_idle():
@@ -105,7 +105,7 @@ def test_without_line_idle_a_second_request_inside_the_junk_window_is_junk():
 def test_frame_right_after_request_in_one_write():
     proto = BoardProtocol()
     data = frame(neutral_ports())
-    assert proto.receive_data(REQUEST + data) == [SensorRequest(2), MotorFrame(data[1:33], 36)]
+    assert proto.receive_data(REQUEST + data) == [SensorRequest(2), ReceivedMotorFrame(data[1:33], 36)]
 
 
 def test_bad_frame_terminator_resyncs():
@@ -113,7 +113,7 @@ def test_bad_frame_terminator_resyncs():
     good = frame(neutral_ports())
     bad = good[:-1] + b"\x05"
     events = proto.receive_data(bad + good + REQUEST)
-    assert [type(e) for e in events] == [Garbage, MotorFrame, SensorRequest]
+    assert [type(e) for e in events] == [Garbage, ReceivedMotorFrame, SensorRequest]
     assert events[0].n_bytes == 34
     assert events[1].ports == good[1:33]
 
@@ -132,9 +132,9 @@ def test_reply_format():
     channels = np.arange(1, 33, dtype=np.uint8)
     out = proto.reply(channels)
     assert len(out) == 33 and out[-1] == 0 and out[:32] == bytes(range(1, 33))
-    with pytest.raises(ProtocolError):
+    with pytest.raises(BoardProtocolError):
         proto.reply(np.zeros(31, dtype=np.uint8))
-    with pytest.raises(ProtocolError):
+    with pytest.raises(BoardProtocolError):
         proto.reply(np.full(32, 300))
 
 
@@ -147,7 +147,7 @@ def test_random_bytes_never_crash_and_all_bytes_accounted(chunks):
     for chunk in chunks:
         total += len(chunk)
         for ev in proto.receive_data(chunk):
-            if isinstance(ev, MotorFrame):
+            if isinstance(ev, ReceivedMotorFrame):
                 assert len(ev.ports) == 32 and 0 not in ev.ports
                 accounted += 34
             elif isinstance(ev, SensorRequest):
@@ -171,11 +171,11 @@ def test_valid_frame_after_garbage_is_found(prefix, commands):
     proto.receive_data(prefix)
     proto.line_idle()
     events = proto.receive_data(frame(ports) + REQUEST)
-    if not any(isinstance(e, MotorFrame) for e in events):
+    if not any(isinstance(e, ReceivedMotorFrame) for e in events):
         # the garbage ended in a partial frame that swallowed ours: a resend recovers
         proto.line_idle()
         events = proto.receive_data(frame(ports) + REQUEST)
-    frames = [e for e in events if isinstance(e, MotorFrame)]
+    frames = [e for e in events if isinstance(e, ReceivedMotorFrame)]
     assert frames and frames[-1].ports == ports
 
 
@@ -212,7 +212,7 @@ def test_golden_motor_frames_decode(fixtures_dir):
     for vec in _golden_frames(fixtures_dir):
         raw = bytes.fromhex(vec["frame_hex"])
         events = BoardProtocol().receive_data(raw)
-        assert len(events) == 1 and isinstance(events[0], MotorFrame), vec["name"]
+        assert len(events) == 1 and isinstance(events[0], ReceivedMotorFrame), vec["name"]
         ports = events[0].ports
         expected_bytes = [vec["motor_bytes"][n] for n in MOTOR_NAMES]
         assert positions_of(ports).tolist() == expected_bytes, vec["name"]
@@ -248,7 +248,7 @@ def test_encode_decode_round_trip_within_one_byte(commands):
 
 
 def _reading(force=(0.0,) * 6, current=0.0, pitch=0.0, step=0):
-    return SensorReading(step=step, foot_force_N=np.array(force, float), current_A=current, pitch_deg=pitch)
+    return SensorReply(step=step, foot_force_N=np.array(force, float), current_A=current, pitch_deg=pitch)
 
 
 def test_feet_down_and_up_decode_with_the_reference_scaling():

@@ -18,7 +18,7 @@ from emulator.board import BoardProtocol
 from emulator.body import CONTROL_PERIOD_S, Robot
 from emulator.course import Course
 from emulator.joints import MOTOR_NAMES
-from emulator.sensors import SensorEncoder, SensorReading
+from emulator.sensors import SensorEncoder, SensorReply
 from emulator.wiring import bytes_to_degrees
 from hil.analysis import analyze
 
@@ -42,7 +42,7 @@ def decoded_feet(group: str, c: float, seconds: float, stuck: str | None = None,
             robot.stick_servo(MOTOR_NAMES.index(stuck))
         robot.step()
         s = robot.state
-        reply = board.reply(encoder.encode(SensorReading(step, s.foot_force_N, s.current_A, s.pitch_deg)))
+        reply = board.reply(encoder.encode(SensorReply(step, s.foot_force_N, s.current_A, s.pitch_deg)))
         feet.append(decode_reply(reply).foot)
     return np.array(feet)[SKIP_STEPS:]
 

@@ -26,11 +26,11 @@ from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller
 from amos.gait import GaitSelector, load_gait_table
 from amos.mboard.codec import SENSOR_REQUEST, encode_motors
 from amos.mboard.sensors import decode_reply
-from emulator.board import BoardProtocol, MotorFrame, SensorRequest
+from emulator.board import BoardProtocol, ReceivedMotorFrame, SensorRequest
 from emulator.body import Robot
 from emulator.camera import CAMERA_AHEAD_M, CameraRenderer, CameraView, TextureImages
 from emulator.course import TERRAIN_CLASSES, parse_course
-from emulator.sensors import SensorEncoder, SensorReading
+from emulator.sensors import SensorEncoder, SensorReply
 from emulator.wiring import bytes_to_degrees
 from hil.cli import main as hil_main
 from hil.triage import triage
@@ -119,7 +119,7 @@ def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, 
                                             "commands": dict(zip(MOTOR_NAMES, out.commands.tolist()))}, t)
             tx = encode_motors(out.commands)
             for ev in board.receive_data(tx):
-                if isinstance(ev, MotorFrame):
+                if isinstance(ev, ReceivedMotorFrame):
                     robot.set_targets(bytes_to_degrees(ev.ports))
             robot.step()
             state = robot.state
@@ -135,7 +135,7 @@ def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, 
                 continue
             (ev,) = board.receive_data(SENSOR_REQUEST)
             assert isinstance(ev, SensorRequest)
-            reply = board.reply(encoder.encode(SensorReading(step, state.foot_force_N, state.current_A,
+            reply = board.reply(encoder.encode(SensorReply(step, state.foot_force_N, state.current_A,
                                                              state.pitch_deg)))
             rec.write("/mboard/tx", {"step": step, "length": len(tx) + 2, "hex": (tx + SENSOR_REQUEST).hex()}, t)
             rec.write("/mboard/rx", {"step": step, "length": len(reply), "hex": reply.hex()}, t)
