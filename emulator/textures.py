@@ -10,11 +10,17 @@ folder is given, and by `amos-emulator textures` to write a labelled folder
 from __future__ import annotations
 
 import argparse
+import logging
+import os
+import shutil
+import tempfile
 import zlib
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 #: Classes with a designed look (reference terrains plus the data set's brick).
 TEXTURE_CLASSES: tuple[str, ...] = (
@@ -194,7 +200,33 @@ _PAINTERS: dict[str, Callable[[np.random.Generator, int], np.ndarray]] = {
 
 def write_folder(out: Path, per_class: int, size: int = 224, seed: int = 0,
                  classes: tuple[str, ...] = TEXTURE_CLASSES) -> int:
-    """Write `<out>/<class>/<index>.jpg` for each class; return the number of images."""
+    """Write `<out>/<class>/<index>.jpg` for each class; return the number of images.
+
+    A new folder appears whole: it is built in a temporary folder beside
+    `out` and renamed into place, so a reader never sees half of it, and when
+    another run with the same arguments published it first, that copy stays
+    (the images are the same). Into an existing folder each image is written
+    to a temporary file and renamed over the old one.
+    """
+    out = Path(out)
+    if out.is_dir():
+        return _write_images(out, per_class, size, seed, classes)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        n = _write_images(tmp, per_class, size, seed, classes)
+        try:
+            os.rename(tmp, out)
+        except OSError:
+            if not out.is_dir():
+                raise
+            log.info("textures: %s was made meanwhile by another run; keeping it", out)
+        return n
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)  # gone already after the rename
+
+
+def _write_images(out: Path, per_class: int, size: int, seed: int, classes: tuple[str, ...]) -> int:
     import cv2
 
     n = 0
@@ -202,8 +234,12 @@ def write_folder(out: Path, per_class: int, size: int = 224, seed: int = 0,
         folder = out / class_key(name)
         folder.mkdir(parents=True, exist_ok=True)
         for i in range(per_class):
-            if not cv2.imwrite(str(folder / f"{i}.jpg"), texture(name, size, seed, i)):
-                raise OSError(f"could not write {folder / f'{i}.jpg'}")
+            ok, data = cv2.imencode(".jpg", texture(name, size, seed, i))
+            if not ok:
+                raise OSError(f"could not encode {folder / f'{i}.jpg'}")
+            part = folder / f".{i}.jpg.{os.getpid()}"
+            part.write_bytes(data.tobytes())
+            os.replace(part, folder / f"{i}.jpg")
             n += 1
     return n
 

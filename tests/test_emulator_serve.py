@@ -392,3 +392,97 @@ def test_raw_os_open_client_and_control_characters(emulator):
     assert len(reply) == 33 and reply[-1] == 0
     assert np.allclose(emu.truth()[-1]["command_deg"], bytes_to_degrees(bytes(ports)), atol=1e-5)
     assert emu.proc.poll() is None
+
+
+# ---------------------------------------------------------------- floods, signals, one emulator per link
+
+
+def test_a_flood_fills_the_receive_buffer_the_rest_is_dropped_and_counted(emulator):
+    emu = emulator(wire_time=True)
+    flood = bytes(range(3, 256)) * (2**20 // 253)  # 1 MiB that starts no message
+    emu.port.write(flood)
+    # The board answers again once its buffer has drained (a frame that met a full buffer is lost).
+    reply = b""
+    for _ in range(20):
+        reply = emu.exchange(frame_for(STAND_DEG))
+        if len(reply) == 33:
+            break
+    assert len(reply) == 33 and reply[-1] == 0
+    last = emu.truth()[-1]
+    assert last["rx_dropped_bytes"] > len(flood) - 100_000  # the line carried at most a few seconds of it
+    assert last["garbage_bytes"] + last["rx_dropped_bytes"] >= len(flood)
+    code, out, err = emu.stop(signal.SIGTERM)
+    assert code == 0 and out.strip().endswith(f"stopped {last['step']}")
+    assert "receive buffer" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_a_long_wait_for_a_reply(emulator, sig):
+    emu = emulator("--late-rate", "1", "--late-ms", "10000")  # every reply ten seconds late
+    emu.port.write(frame_for(STAND_DEG) + REQUEST)
+    while not emu.truth_path.read_text():  # the frame was stepped: the board now waits to reply
+        time.sleep(0.01)
+    emu.port.close()
+    emu.port = None
+    emu.proc.send_signal(sig)
+    out, err = emu.proc.communicate(timeout=5)  # before the reply would have gone out
+    assert emu.proc.returncode == 0 and out.strip() == "stopped 1", err
+    assert not emu.link.is_symlink()
+
+
+def test_a_second_emulator_on_the_same_link_is_refused(emulator):
+    first = emulator()
+    second = run_cli("--link", str(first.link), "--no-wire-time")
+    assert second.returncode == 1
+    assert second.stderr.count("\n") == 1 and "another emulator" in second.stderr
+    assert str(first.proc.pid) in second.stderr and "Traceback" not in second.stderr
+    assert os.path.realpath(first.link) == first.lines["pty"]  # the link still leads to the first one
+    assert len(first.exchange(frame_for(STAND_DEG))) == 33
+    code, _, _ = first.stop()
+    assert code == 0 and not list(first.link.parent.glob(".ttyAMOS*"))  # lock released and removed
+    again = emulator()  # the link is free again
+    assert len(again.exchange(frame_for(STAND_DEG))) == 33
+
+
+def test_the_truth_draws_the_body_legs_and_ground(emulator):
+    from emulator.body import FOOT_RADIUS_M, HIP_X_M
+
+    emu = emulator("--terrain", "gravel")
+    for k in range(30):
+        emu.exchange(frame_for(STAND_DEG + 10 * np.sin(k / 4)))
+    for t in emu.truth()[-5:]:
+        legs = np.array(t["legs_xz"])
+        assert legs.shape == (6, 4, 2)
+        # The TC joints sit on the rigid torso: front to hind is the hip spacing, tilted by the pitch.
+        spacing = np.linalg.norm(legs[0, 0] - legs[2, 0])
+        assert spacing == pytest.approx(HIP_X_M[0] - HIP_X_M[2], abs=2e-6)
+        tilt = np.degrees(np.arctan2(*(legs[0, 0] - legs[2, 0])[::-1]))
+        assert tilt == pytest.approx(t["pitch_deg"], abs=0.01)
+        ground = np.array(t["ground_xz"])
+        assert ground[0, 0] <= t["x_m"] - 0.4 and ground[-1, 0] >= t["x_m"] + 0.4
+        assert np.all(np.diff(ground[:, 0]) > 0) and len(ground) > 2  # gravel: stones, not one flat line
+        for leg in range(6):
+            foot = legs[leg, 3]
+            gap = foot[1] - FOOT_RADIUS_M - np.interp(foot[0], ground[:, 0], ground[:, 1])
+            if t["foot_on_ground"][leg]:
+                assert -0.03 < gap < 0.004  # on (or sunk into) the ground
+            else:
+                assert gap > -0.004
+
+
+def test_textures_appear_whole_even_with_two_writers(tmp_path):
+    out = tmp_path / "textures"
+    cmd = [sys.executable, "-m", "emulator", "textures", "--out", str(out), "--per-class", "4",
+           "--classes", "floor,sand,grass"]
+    procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    seen = set()
+    while any(p.poll() is None for p in procs):
+        if out.is_dir():
+            seen.add(len(list(out.glob("*/*.jpg"))))
+    results = [p.communicate(timeout=60) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], results
+    assert seen <= {12}  # never a half-made folder
+    files = sorted(out.glob("*/*.jpg"))
+    assert len(files) == 12 and all(cv2.imread(str(f)) is not None for f in files)
+    assert [p.name for p in tmp_path.iterdir()] == ["textures"]  # no temporary folder left
