@@ -6,8 +6,8 @@ legs are massless: each foot sits where its three servo angles put it
 sagittal plane; the tibia hangs about vertically in stance, so FTi changes
 reach sideways, out of the plane, and hardly the foot's height). Every
 substep pymunk finds where each round foot touches the ground's segments
-(emulator.terrain.Ground.surface_under), and an explicit contact model gives
-the forces there:
+(emulator.terrain.Ground.surface_at), and an explicit contact model
+(emulator.contact) gives the forces there:
 
 - normal: a stiff foot pad (FOOT_STIFFNESS_N_M, a few mm under the robot's
   weight) with damping, so a foot is loaded while it is pressed down and
@@ -133,13 +133,12 @@ def leg_kinematics(joint_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return feet, jac
 
 
-def leg_points_world(state: BodyState) -> np.ndarray:
-    """leg_points of a state moved to the course frame (x from the start, z up, m): (6, 4, 2) float64."""
+def leg_points_world(state: BodyState) -> list[list[tuple[float, float]]]:
+    """leg_points of a state in the course frame (x from the start, z up, m): 6 legs × 4 (x, z) points."""
     pitch = math.radians(state.pitch_deg)
     c, s = math.cos(pitch), math.sin(pitch)
-    body = leg_points(state.joint_deg)
-    return np.stack([state.x_m + c * body[..., 0] - s * body[..., 1],
-                     state.z_m + s * body[..., 0] + c * body[..., 1]], axis=-1)
+    x, z = state.x_m, state.z_m
+    return [[(x + c * px - s * pz, z + s * px + c * pz) for px, pz in leg] for leg in _leg_points(state.joint_deg)]
 
 
 def leg_points(joint_deg: np.ndarray) -> np.ndarray:
@@ -148,8 +147,12 @@ def leg_points(joint_deg: np.ndarray) -> np.ndarray:
     Per leg (LEG_NAMES order): the TC joint on the torso, the CTr joint (the
     coxa's end), the FTi joint (knee) and the foot centre.
     """
+    return np.array(_leg_points(joint_deg))
+
+
+def _leg_points(joint_deg: np.ndarray) -> list[tuple[tuple[float, float], ...]]:
     legs = _legs(np.asarray(joint_deg, dtype=np.float64).tolist())
-    return np.array([[(hip_x, HIP_Z_M), (leg[7], HIP_Z_M), leg[8:10], leg[:2]] for hip_x, leg in zip(_HIP_X, legs)])
+    return [((hip_x, HIP_Z_M), (leg[7], HIP_Z_M), (leg[8], leg[9]), (leg[0], leg[1])) for hip_x, leg in zip(_HIP_X, legs)]
 
 
 def _legs(joint_deg: list[float]) -> list[tuple[float, ...]]:
@@ -281,9 +284,9 @@ class Robot:
             push.append(j00 * q0)
         torso = self._torso
         c, s = math.cos(torso.angle), math.sin(torso.angle)
-        rot_t = np.array([[c, s], [-s, c]])
-        arm_x, arm_z = (np.array([leg[:2] for leg in legs]) @ rot_t).T.tolist()  # feet from the torso centre, world
-        stroke_x, stroke_z = (np.array(stroke_b) @ rot_t).T.tolist()
+        # To the world frame: the feet's offsets from the torso centre, and their strokes.
+        world = (np.array([*(leg[:2] for leg in legs), *stroke_b]) @ np.array([[c, s], [-s, c]])).T.tolist()
+        arm_x, arm_z, stroke_x, stroke_z = world[0][:6], world[1][:6], world[0][6:], world[1][6:]
         (x, z), (vx0, vz0), w = torso.position, torso.velocity, torso.angular_velocity
         px = [x + a for a in arm_x]
         pz = [z + a for a in arm_z]

@@ -4,9 +4,9 @@ The ground is a height field of CELL_M wide cells along x (forward), built in
 1 m chunks as the robot walks; each cell has a height and the GroundModel of
 its terrain group, and the ground runs straight between the cells' centres.
 The line is a chain of pymunk segments. pymunk finds where each round foot
-touches it (`Ground.surface_under`: the foot's circle cast straight down onto
+touches it (`Ground.surface_at`: the foot's circle cast straight down onto
 the segments), and the torso's belly collides with the same segments; the
-forces at a foot's contact come from the contact model of emulator.body.
+forces at a foot's contact come from the contact model of emulator.contact.
 
 What a foot feels, per group (the parameters are GroundModel fields):
 
@@ -108,7 +108,7 @@ class Ground:
         self._course = course
         self._seed = seed
         self._chunks: set[int] = set()
-        self._heights: dict[int, np.ndarray] = {}
+        self._heights: dict[int, list[float]] = {}
         self._first_cell = 0
         self._cell_model: list[int] = []
 
@@ -118,13 +118,13 @@ class Ground:
     def _model_index(self, x_m: float) -> int:
         return MODEL_ORDER.index(self._course.terrain_at(x_m).group)
 
-    def _cell_heights(self, chunk: int) -> np.ndarray:
-        """Heights (20,) float64 m of the cells of a chunk."""
+    def _cell_heights(self, chunk: int) -> list[float]:
+        """Heights (m) of the 20 cells of a chunk."""
         if chunk not in self._heights:
             rng = np.random.default_rng([self._seed & 0xFFFFFFFF, chunk & 0xFFFFFFFF])
             unit = rng.random(_CELLS_PER_CHUNK)
             xs = (chunk * _CELLS_PER_CHUNK + np.arange(_CELLS_PER_CHUNK) + 0.5) * CELL_M
-            self._heights[chunk] = np.array([u * self.model_at(x).block_height_m for u, x in zip(unit, xs)])
+            self._heights[chunk] = [float(u * self.model_at(x).block_height_m) for u, x in zip(unit, xs)]
         return self._heights[chunk]
 
     def surface_under(self, x_m: np.ndarray, z_m: np.ndarray, radius_m: float) -> np.ndarray:
@@ -158,7 +158,7 @@ class Ground:
         points = []
         for cell in range(first, last + 1):
             chunk, i = divmod(cell, _CELLS_PER_CHUNK)
-            points.append(((cell + 0.5) * CELL_M, float(self._cell_heights(chunk)[i])))
+            points.append(((cell + 0.5) * CELL_M, self._cell_heights(chunk)[i]))
         inner = [p for a, p, b in zip(points, points[1:], points[2:]) if not a[1] == p[1] == b[1]]
         return [points[0], *inner, points[-1]] if len(points) > 1 else points
 

@@ -39,7 +39,9 @@ Floats carry 6 decimals. A line is formatted from one precompiled template
 from __future__ import annotations
 
 import json
+import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -70,19 +72,23 @@ _NON_FINITE = re.compile(r"\b(nan|inf)\b")
 
 
 def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray, frames: int,
-               garbage_bytes: int, rx_dropped_bytes: int, stuck: list[str], legs_xz: np.ndarray,
-               ground_xz: list[tuple[float, float]]) -> str:
+               garbage_bytes: int, rx_dropped_bytes: int, stuck: list[str],
+               legs_xz: Sequence[Sequence[tuple[float, float]]], ground_xz: Sequence[tuple[float, float]]) -> str:
     """One truth line (JSON, newline-terminated) from a body state (emulator.body.BodyState).
 
-    legs_xz: (6, 4, 2) float64 (emulator.body.leg_points_world); ground_xz:
+    legs_xz: 6 × 4 (x, z) (emulator.body.leg_points_world); ground_xz:
     emulator.body.Robot.ground_profile.
     """
-    values = (step, state.t_s, state.x_m, state.z_m, state.pitch_deg, state.speed_m_s,
-              *state.foot_force_N.tolist(), *("true" if v else "false" for v in state.foot_on_ground.tolist()),
-              state.current_A, state.energy_J, *state.joint_deg.tolist(), *np.asarray(command_deg).tolist(),
-              frames, garbage_bytes, rx_dropped_bytes, *np.asarray(legs_xz).ravel().tolist())
-    # nan or inf (no key is one of these words): written as Python's json module writes them
-    numbers = _NON_FINITE.sub(lambda m: "NaN" if m.group(1) == "nan" else "Infinity", _NUMBERS % values)
+    scalars = [state.t_s, state.x_m, state.z_m, state.pitch_deg, state.speed_m_s, state.current_A, state.energy_J]
+    force, joints = state.foot_force_N.tolist(), state.joint_deg.tolist()
+    command = np.asarray(command_deg).tolist()
+    legs = [v for leg in legs_xz for point in leg for v in point]
+    values = (step, *scalars[:5], *force, *("true" if v else "false" for v in state.foot_on_ground.tolist()),
+              *scalars[5:], *joints, *command, frames, garbage_bytes, rx_dropped_bytes, *legs)
+    numbers = _NUMBERS % values
+    if not math.isfinite(sum(scalars) + sum(force) + sum(joints) + sum(command) + sum(legs)):
+        # nan or inf (no key is one of these words): written as Python's json module writes them
+        numbers = _NON_FINITE.sub(lambda m: "NaN" if m.group(1) == "nan" else "Infinity", numbers)
     return numbers % {
         "terrain": json.dumps(state.terrain), "group": json.dumps(state.group),
         "camera_terrain": json.dumps(camera_terrain), "stuck": json.dumps(list(stuck)),
