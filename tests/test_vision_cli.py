@@ -39,7 +39,8 @@ def test_train_classify_evaluate(folder, tmp_path, capsys):
 
     assert main(["vision", "evaluate", str(model), str(folder), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"accuracy", "n", "per_class", "confusion", "classes"}
+    assert set(result) == {"accuracy", "n", "per_class", "confusion", "classes", "skipped"}
+    assert result["skipped"] == 1  # broken.png
     assert result["n"] == report["n_test"]  # the held-out block the model recorded
     assert result["classes"] == ["brick", "grass", "gravel"]
     assert result["accuracy"] >= 0.8

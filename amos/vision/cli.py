@@ -27,6 +27,10 @@ def register(subparsers) -> None:
     train.add_argument("--pyramid-levels", type=int, default=None, metavar="L", help="spatial pyramid 1x1 + 2x2 + ... up to 2^L x 2^L cells (0: off)")
     train.add_argument("--dense-step", type=int, default=None, metavar="PX", help="dense SIFT on a grid every PX pixels instead of keypoints")
     train.add_argument("--seed", type=int, default=0, help="chooses the held-out block and seeds k-means")
+    train.add_argument(
+        "--all", action="store_true", help="train on every image (the model for the robot) and report cross-validated accuracy instead"
+    )
+    train.add_argument("--folds", type=int, default=5, metavar="K", help="cross-validation folds per class with --all (default 5)")
     train.add_argument("--json", action="store_true", help="print the training report as JSON")
     train.set_defaults(func=_train)
 
@@ -76,14 +80,17 @@ def _train(args: argparse.Namespace) -> int:
     for name in ("vocabulary_size", "kernel", "pyramid_levels", "dense_step"):
         if getattr(args, name) is not None:
             params[name] = getattr(args, name)
+    split = {"test_blocks": 0, "folds": args.folds} if args.all else {}
     model, report = train_classifier(
-        args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=True, **params
+        args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=True, **split, **params
     )
     model.save(args.out)
     if args.json:
         print(json.dumps(report.to_dict()))
     else:
         held = f", held-out accuracy {report.test.accuracy:.3f} on {report.test.n}" if report.test else ""
+        if (cv := report.cross_validation) is not None:
+            held = f", cross-validated accuracy {cv.accuracy:.3f} ± {cv.std:.3f} over {cv.folds} folds"
         print(f"trained on {report.n_train} images ({report.skipped} skipped) in {report.seconds:.1f} s{held}; wrote {args.out}")
     return 0
 
@@ -112,7 +119,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
-        print(f"accuracy {result.accuracy:.3f} on {result.n} images")
+        print(f"accuracy {result.accuracy:.3f} on {result.n} images ({result.skipped} skipped)")
         for name, stats in result.per_class.items():
             print(f"  {name:>12}: recall {stats['recall']:.3f}, precision {stats['precision']:.3f}, n {stats['n']}")
     return 0

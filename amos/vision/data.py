@@ -7,15 +7,17 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from amos.vision.errors import VisionError
+from amos.vision.images import MAX_PIXELS, MIN_SIDE, check_image
 
 log = logging.getLogger(__name__)
 
 #: File endings read as images (lower case).
 IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm"})
+#: Skipped files named in the warning (the rest are counted).
+SKIPPED_LOGGED = 5
 
 
 def natural_key(name: str) -> tuple:
@@ -25,41 +27,56 @@ def natural_key(name: str) -> tuple:
 
 @dataclass(frozen=True)
 class ImageFolder:
-    """Readable images of a labelled folder, per class in recording (natural file-name) order."""
+    """Readable images of a labelled folder, per class in recording (natural file-name) order.
+
+    ``skipped_files``: ``(class/file, reason)`` of every file left out.
+    """
 
     root: Path
     paths: tuple[Path, ...]
     labels: tuple[str, ...]
     classes: tuple[str, ...]
-    skipped: int
+    skipped_files: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def skipped(self) -> int:
+        """How many files were left out (not images, unreadable, too small or too large)."""
+        return len(self.skipped_files)
 
     def relative(self, index: int) -> str:
         """``class/file`` of image ``index``, the name a model records its split with."""
         return self.paths[index].relative_to(self.root).as_posix()
 
 
-def _readable(path: Path) -> bool:
-    data = np.fromfile(str(path), dtype=np.uint8)
-    return data.size > 0 and cv2.imdecode(data, cv2.IMREAD_REDUCED_GRAYSCALE_8) is not None
+def _problem(path: Path) -> str | None:
+    """Why ``path`` cannot be trained or scored on (see :func:`~amos.vision.images.check_image`), or None."""
+    try:
+        check_image(path, "image", MAX_PIXELS, MIN_SIDE)
+    except VisionError as exc:
+        return str(exc)
+    return None
 
 
 def load_image_folder(root: str | Path, verify: bool = True) -> ImageFolder:
-    """Index ``root/<class>/<image>``; unreadable files are skipped, counted and logged.
+    """Index ``root/<class>/<image>``; files that are not usable images are skipped, counted and logged.
 
-    ``verify`` decodes each file once (at 1/8 size) to find unreadable ones.
+    ``verify`` checks each file once to find unreadable ones, those under
+    ``MIN_SIDE`` pixels a side and those over ``MAX_PIXELS`` (header first,
+    then a decode at 1/8 scale: :func:`~amos.vision.images.check_image`).
     """
     root = Path(root)
     if not root.is_dir():
         raise VisionError(f"image folder {root} does not exist or is not a directory")
     paths: list[Path] = []
     labels: list[str] = []
-    skipped = 0
+    skipped: list[tuple[str, str]] = []
     class_dirs = sorted((d for d in root.iterdir() if d.is_dir() and not d.name.startswith(".")), key=lambda d: d.name)
     for class_dir in class_dirs:
         files = sorted((f for f in class_dir.iterdir() if f.is_file() and not f.name.startswith(".")), key=lambda f: natural_key(f.name))
         for path in files:
-            if path.suffix.lower() not in IMAGE_SUFFIXES or (verify and not _readable(path)):
-                skipped += 1
+            reason = "not an image file name" if path.suffix.lower() not in IMAGE_SUFFIXES else _problem(path) if verify else None
+            if reason is not None:
+                skipped.append((path.relative_to(root).as_posix(), reason))
                 continue
             paths.append(path)
             labels.append(class_dir.name)
@@ -67,8 +84,10 @@ def load_image_folder(root: str | Path, verify: bool = True) -> ImageFolder:
     if not classes:
         raise VisionError(f"no readable images in {root}: expected {root}/<class>/<image>")
     if skipped:
-        log.warning("skipped %d unreadable or non-image files in %s", skipped, root)
-    return ImageFolder(root, tuple(paths), tuple(labels), classes, skipped)
+        shown = "; ".join(f"{name}: {reason}" for name, reason in skipped[:SKIPPED_LOGGED])
+        more = f"; and {len(skipped) - SKIPPED_LOGGED} more" if len(skipped) > SKIPPED_LOGGED else ""
+        log.warning("skipped %d files in %s: %s%s", len(skipped), root, shown, more)
+    return ImageFolder(root, tuple(paths), tuple(labels), classes, tuple(skipped))
 
 
 @dataclass(frozen=True)
@@ -98,6 +117,26 @@ def block_split(
     if not 0 <= test_blocks < n_blocks:
         raise VisionError(f"test_blocks must be in 0..{n_blocks - 1}, got {test_blocks}")
     rng = np.random.default_rng(seed)
+    return _split(labels, n_blocks, lambda name: rng.choice(n_blocks, size=test_blocks, replace=False), train_per_class, gap)
+
+
+def block_folds(
+    labels: tuple[str, ...] | list[str], n_folds: int = 5, train_per_class: int | None = None, gap: int = 5
+) -> list[Split]:
+    """Stratified k-fold cross-validation over the blocks of :func:`block_split`.
+
+    Fold ``f`` tests on block ``f`` of every class and trains on the others,
+    less ``gap`` files each side of it, so every image is tested exactly once
+    and never beside its own neighbouring video frames. (scikit-learn's
+    ``StratifiedKFold(shuffle=False)`` makes the same contiguous folds, without the gap.)
+    """
+    if n_folds < 2:
+        raise VisionError(f"cross-validation needs at least 2 folds, got {n_folds}")
+    return [_split(labels, n_folds, lambda name, f=f: np.array([f]), train_per_class, gap) for f in range(n_folds)]
+
+
+def _split(labels, n_blocks: int, test_blocks_of, train_per_class: int | None, gap: int) -> Split:
+    """Per class in file order: ``n_blocks`` blocks, ``test_blocks_of(name)`` held out, a ``gap`` around them."""
     labels_arr = np.asarray(labels)
     train: list[np.ndarray] = []
     test: list[np.ndarray] = []
@@ -106,10 +145,9 @@ def block_split(
         if len(members) < n_blocks:
             raise VisionError(f"class {name!r} has {len(members)} images, fewer than {n_blocks} blocks")
         blocks = np.array_split(np.arange(len(members)), n_blocks)
-        chosen = rng.choice(n_blocks, size=test_blocks, replace=False)
         held = np.zeros(len(members), bool)
         excluded = np.zeros(len(members), bool)
-        for b in chosen:
+        for b in test_blocks_of(name):
             held[blocks[b]] = True
             excluded[max(0, blocks[b][0] - gap) : blocks[b][-1] + gap + 1] = True
         pool = np.flatnonzero(~excluded)

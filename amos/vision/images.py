@@ -2,19 +2,34 @@
 
 from __future__ import annotations
 
+import io
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+from PIL import Image
 
 from amos.vision.errors import VisionError
 
 #: A frame whose grey standard deviation is below this carries no texture.
 BLANK_STD = 2.0
+#: Fewest pixels each way of a frame the features accept.
+MIN_SIDE = 8
+#: Most pixels (width x height) of an image file decoded, read from its header first.
+#: A PNG of 1.2 MB can declare 20000 x 20000 pixels (1.2 GB decoded, 18 s); 50 MP is above
+#: any phone or DSLR photo (the terrain and Caltech images are 0.05 MP, the robot's camera
+#: 0.9 MP), 150 MB decoded as BGR, well under a second to decode.
+MAX_PIXELS = 50_000_000
+#: Encoded formats read, as Pillow names them (header and integrity); OpenCV decodes all of them.
+FORMATS = ("PNG", "JPEG", "BMP", "TIFF", "WEBP", "PPM")
+
+# Pillow warns from 89 MP on, in Image.open; every such image is above MAX_PIXELS and refused.
+warnings.simplefilter("ignore", Image.DecompressionBombWarning)
 
 
-def as_uint8(image: np.ndarray, min_side: int = 8) -> np.ndarray:
+def as_uint8(image: np.ndarray, min_side: int = MIN_SIDE) -> np.ndarray:
     """Validate a frame and return it as uint8, shape (H, W) or (H, W, 3) BGR.
 
     Accepts grey (H, W) or (H, W, 1), BGR (H, W, 3) and BGRA (H, W, 4) in
@@ -66,13 +81,64 @@ def is_blank(image: np.ndarray) -> bool:
     return float(to_gray(np.ascontiguousarray(as_uint8(image)[::4, ::4])).std()) < BLANK_STD
 
 
-def read_image(path: str | Path) -> np.ndarray:
-    """Read an image file as BGR uint8 (H, W, 3); VisionError when it cannot be decoded."""
-    data = np.fromfile(str(path), dtype=np.uint8) if Path(path).is_file() else None
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data is not None and data.size else None
+def check_image(source: bytes | str | Path, what: str, max_pixels: int = MAX_PIXELS, min_side: int = 1) -> tuple[int, int]:
+    """(width, height) of encoded image bytes or an image file, checked before OpenCV decodes it.
+
+    The size comes from the header (Pillow reads only the header), so an image
+    over ``max_pixels`` is refused without decoding; then Pillow decodes it
+    (JPEG at 1/8 scale) to find truncated or corrupt data, which OpenCV would
+    report only on stderr. VisionError names what is wrong.
+    """
+    if isinstance(source, (str, Path)) and not Path(source).is_file():
+        raise VisionError(f"cannot read {what}: no such file")
+    if isinstance(source, bytes) and not source:
+        raise VisionError(f"cannot read {what}: it is empty")
+    try:
+        with Image.open(io.BytesIO(source) if isinstance(source, bytes) else source, formats=FORMATS) as image:
+            width, height = image.size
+            if width * height > max_pixels:
+                raise VisionError(f"{what} is {width}x{height} pixels, more than the {max_pixels} amos decodes")
+            if min(width, height) < min_side:
+                raise VisionError(f"{what} is {width}x{height} pixels, smaller than {min_side}x{min_side}")
+            image.draft(image.mode, (max(1, width // 8), max(1, height // 8)))
+            image.load()
+    except VisionError:
+        raise
+    except Image.DecompressionBombError as exc:
+        raise VisionError(f"{what} is larger than the {max_pixels} pixels amos decodes: {exc}") from exc
+    except Exception as exc:  # Pillow's plugins raise OSError, SyntaxError, struct.error, ValueError... on bad bytes
+        raise VisionError(f"cannot read {what}: {_reason(exc)}") from exc
+    return width, height
+
+
+def _reason(exc: Exception) -> str:
+    if isinstance(exc, Image.UnidentifiedImageError):
+        return f"not a {', '.join(FORMATS[:-1])} or {FORMATS[-1]} image, or its header is damaged"
+    return f"truncated or corrupt ({type(exc).__name__}: {exc})"
+
+
+def decode_image(data: bytes, what: str, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Encoded image bytes as BGR uint8 (H, W, 3), checked by :func:`check_image` first."""
+    check_image(data, what, max_pixels)
+    return _opencv_decode(data, what)
+
+
+def _opencv_decode(data: bytes, what: str) -> np.ndarray:
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if image is None:
-        raise VisionError(f"cannot read image {path}: missing, empty or not an image")
+        raise VisionError(f"cannot read {what}: OpenCV cannot decode it")
     return image
+
+
+def read_image(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Read an image file as BGR uint8 (H, W, 3); VisionError when it is missing, too large or not an image."""
+    what = f"image {path}"
+    check_image(path, what, max_pixels)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise VisionError(f"cannot read {what}: {exc.strerror or exc}") from exc
+    return _opencv_decode(data, what)
 
 
 def motion_blur(image: np.ndarray, length: int, angle: float = 0.0) -> np.ndarray:

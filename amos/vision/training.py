@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from amos.vision.classifier import TerrainClassifier
-from amos.vision.data import ImageFolder, block_split, load_image_folder
+from amos.vision.data import ImageFolder, Split, block_folds, block_split, load_image_folder
 from amos.vision.errors import VisionError
 
 log = logging.getLogger(__name__)
@@ -19,13 +19,15 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class Evaluation:
     """Accuracy on labelled frames. ``confusion[i][j]``: true ``classes[i]`` predicted ``classes[j]``
-    (frames answered "unknown" count as wrong and appear in no column)."""
+    (frames answered "unknown" count as wrong and appear in no column); ``skipped``: files of
+    the folder that were not images, unreadable, too small or too large."""
 
     accuracy: float
     n: int
     per_class: dict[str, dict[str, float]]
     confusion: list[list[int]]
     classes: list[str]
+    skipped: int = 0
 
     def to_dict(self) -> dict:
         return {
@@ -34,6 +36,7 @@ class Evaluation:
             "per_class": self.per_class,
             "confusion": self.confusion,
             "classes": self.classes,
+            "skipped": self.skipped,
         }
 
 
@@ -73,14 +76,38 @@ def run_config(params: dict, train_images, train_labels, test_images, test_label
 
 
 @dataclass(frozen=True)
+class CrossValidation:
+    """Stratified k-fold score of a training recipe: every image predicted once, by the fold
+    model that did not train on it (``pooled``), and each fold's accuracy."""
+
+    folds: int
+    fold_accuracy: tuple[float, ...]
+    pooled: Evaluation
+
+    @property
+    def accuracy(self) -> float:
+        return self.pooled.accuracy
+
+    @property
+    def std(self) -> float:
+        """Standard deviation of the fold accuracies."""
+        return float(np.std(self.fold_accuracy))
+
+    def to_dict(self) -> dict:
+        return {"folds": self.folds, "fold_accuracy": list(self.fold_accuracy), "std": self.std, **self.pooled.to_dict()}
+
+
+@dataclass(frozen=True)
 class TrainingReport:
-    """What :func:`train_classifier` did; ``test`` is the held-out block's score (None if no test block)."""
+    """What :func:`train_classifier` did; ``test`` is the held-out block's score (None if no test
+    block), ``cross_validation`` the k-fold score when asked for."""
 
     n_train: int
     n_test: int
     skipped: int
     seconds: float
     test: Evaluation | None
+    cross_validation: CrossValidation | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -89,6 +116,7 @@ class TrainingReport:
             "skipped": self.skipped,
             "seconds": self.seconds,
             "test": None if self.test is None else self.test.to_dict(),
+            "cross_validation": None if self.cross_validation is None else self.cross_validation.to_dict(),
         }
 
 
@@ -102,30 +130,63 @@ def train_classifier(
     gap: int = 5,
     evaluate_test: bool = True,
     progress: bool = False,
+    folds: int = 0,
     **params,
 ) -> tuple[TerrainClassifier, TrainingReport]:
-    """Train on ``data_dir/<class>/<image>`` less a held-out block per class (see :func:`block_split`).
+    """Train on ``data_dir/<class>/<image>`` less ``test_blocks`` held-out blocks per class (see :func:`block_split`).
 
     The model records the split (parameters and held-out file names), so
-    :func:`evaluate_folder` later scores the same held-out block. ``params``
-    go to :class:`TerrainClassifier`.
+    :func:`evaluate_folder` later scores the same held-out block. With
+    ``test_blocks=0`` it trains on every image; ``folds`` (with
+    ``test_blocks=0`` only) first cross-validates the same recipe over that
+    many blocks per class (:func:`block_folds`). ``params`` go to
+    :class:`TerrainClassifier`.
     """
+    if folds and test_blocks:
+        raise VisionError("cross-validation is for a model trained on every image: use test_blocks=0 with folds")
     start = time.perf_counter()
     folder = load_image_folder(data_dir)
+    recipe = {"features": features, "seed": seed, **params}
     split = block_split(folder.labels, n_blocks, test_blocks, train_per_class, gap, seed)
-    model = TerrainClassifier(features=features, seed=seed, **params)
-    model.fit([folder.paths[i] for i in split.train], [folder.labels[i] for i in split.train], progress=progress)
+    cross = cross_validate(folder, block_folds(folder.labels, folds, train_per_class, gap), recipe, progress) if folds else None
+    model = _fit(folder, split.train, recipe, progress)
     model.training_ = {
         "data_dir": str(Path(data_dir).resolve()),
         "split": {"n_blocks": n_blocks, "test_blocks": test_blocks, "train_per_class": train_per_class, "gap": gap, "seed": seed},
         "n_train": int(len(split.train)),
         "test_files": [folder.relative(i) for i in split.test],
     }
+    if cross is not None:
+        model.training_["cross_validation"] = {"folds": folds, "accuracy": cross.accuracy, "fold_accuracy": list(cross.fold_accuracy)}
     test = None
     if evaluate_test and len(split.test):
-        test = evaluate(model, [folder.paths[i] for i in split.test], [folder.labels[i] for i in split.test], progress)
+        test = _score(model, folder, split.test, progress)
     seconds = time.perf_counter() - start
-    return model, TrainingReport(len(split.train), len(split.test), folder.skipped, seconds, test)
+    return model, TrainingReport(len(split.train), len(split.test), folder.skipped, seconds, test, cross)
+
+
+def _fit(folder: ImageFolder, indices: np.ndarray, recipe: dict, progress: bool) -> TerrainClassifier:
+    model = TerrainClassifier(**recipe)
+    return model.fit([folder.paths[i] for i in indices], [folder.labels[i] for i in indices], progress=progress)
+
+
+def _score(model: TerrainClassifier, folder: ImageFolder, indices: np.ndarray, progress: bool) -> Evaluation:
+    return evaluate(model, [folder.paths[i] for i in indices], [folder.labels[i] for i in indices], progress)
+
+
+def cross_validate(folder: ImageFolder, folds: list[Split], recipe: dict, progress: bool = False) -> CrossValidation:
+    """Fit ``TerrainClassifier(**recipe)`` on each fold's training images, predict its test images."""
+    predicted = np.full(len(folder.paths), "", dtype=object)
+    accuracy = []
+    for number, fold in enumerate(folds, 1):
+        model = _fit(folder, fold.train, recipe, progress)
+        predicted[fold.test] = model.predict([folder.paths[i] for i in fold.test], progress=progress)
+        truth = [folder.labels[i] for i in fold.test]
+        accuracy.append(float(np.mean(np.asarray(truth) == predicted[fold.test].astype(str))))
+        log.info("fold %d of %d: accuracy %.3f on %d images", number, len(folds), accuracy[-1], len(fold.test))
+    tested = np.sort(np.concatenate([fold.test for fold in folds]))
+    pooled = score(list(folder.classes), [folder.labels[i] for i in tested], predicted[tested].astype(str))
+    return CrossValidation(len(folds), tuple(accuracy), replace(pooled, skipped=folder.skipped))
 
 
 def held_out(model: TerrainClassifier, folder: ImageFolder) -> list[int]:
@@ -145,4 +206,7 @@ def evaluate_folder(model: TerrainClassifier, data_dir: str | Path, progress: bo
         log.warning("classes the model does not know count as wrong: %s", ", ".join(unknown))
     if not indices:
         raise VisionError(f"no images to evaluate in {data_dir}")
-    return evaluate(model, [folder.paths[i] for i in indices], [folder.labels[i] for i in indices], progress)
+    if not model.training_.get("test_files") and model.training_.get("data_dir") == str(Path(data_dir).resolve()):
+        log.warning("the model trained on every image of %s: this accuracy is on its own training images", data_dir)
+    result = evaluate(model, [folder.paths[i] for i in indices], [folder.labels[i] for i in indices], progress)
+    return replace(result, skipped=folder.skipped)
