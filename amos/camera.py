@@ -24,12 +24,18 @@ import cv2
 import numpy as np
 
 from amos.errors import AmosError
+from amos.vision.errors import VisionError
+from amos.vision.images import decode_image
 
 log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 #: A snapshot larger than this is refused (a 720p JPEG is well under 1 MB).
 MAX_SNAPSHOT_BYTES = 16 * 1024 * 1024
+#: Most pixels of a camera frame: 4K UHD, nine times the robot's 720p camera. The classifier
+#: process takes no larger frame (``amos.runtime.vision_server.MAX_FRAME_BYTES`` is this in
+#: BGR); a file or snapshot is refused from its header, before the camera thread decodes it.
+MAX_FRAME_PIXELS = 3840 * 2160
 
 
 class CameraError(AmosError):
@@ -55,10 +61,16 @@ class CameraFrame:
 
 
 def _decode(data: bytes, what: str) -> np.ndarray:
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise CameraError(f"{what} is not a readable image")
-    return image
+    """BGR frame of an encoded image; CameraError when it is not one or has over MAX_FRAME_PIXELS."""
+    try:
+        return decode_image(data, what, MAX_FRAME_PIXELS)
+    except VisionError as exc:
+        raise CameraError(str(exc)) from exc
+
+
+def _check_size(width: float, height: float, what: str) -> None:
+    if width * height > MAX_FRAME_PIXELS:
+        raise CameraError(f"{what} is {width:.0f}x{height:.0f} pixels, more than the {MAX_FRAME_PIXELS} of a camera frame")
 
 
 class Camera:
@@ -149,10 +161,18 @@ class OpenCVCamera(Camera):
         if isinstance(source, int):
             self._capture.set(cv2.CAP_PROP_BUFFERSIZE, 1)  # newest frame, not a stale one
         self.description = f"opencv {source}"
+        try:
+            _check_size(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH), self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT), self.description)
+        except CameraError:
+            self._capture.release()
+            raise
 
     def read(self) -> CameraFrame | None:
         ok, image = self._capture.read()
-        return self._frame(image) if ok and image is not None else None
+        if not ok or image is None:
+            return None
+        _check_size(image.shape[1], image.shape[0], f"frame {self._count} of {self.description}")
+        return self._frame(image)
 
     def close(self) -> None:
         self._capture.release()

@@ -51,7 +51,7 @@ class ImageFolder:
 def _problem(path: Path) -> str | None:
     """Why ``path`` cannot be trained or scored on (see :func:`~amos.vision.images.check_image`), or None."""
     try:
-        check_image(path, "image", MAX_PIXELS, MIN_SIDE)
+        check_image(path, path.name, MAX_PIXELS, MIN_SIDE)
     except VisionError as exc:
         return str(exc)
     return None
@@ -151,6 +151,11 @@ def _split(labels, n_blocks: int, test_blocks_of, train_per_class: int | None, g
             held[blocks[b]] = True
             excluded[max(0, blocks[b][0] - gap) : blocks[b][-1] + gap + 1] = True
         pool = np.flatnonzero(~excluded)
+        if not len(pool) and train_per_class != 0:
+            raise VisionError(
+                f"class {name!r} has no training images left: {len(members)} images in {n_blocks} blocks, "
+                f"less the test block and {gap} files each side of it"
+            )
         if train_per_class is not None:
             if train_per_class > len(pool):
                 raise VisionError(f"class {name!r} has {len(pool)} training images, fewer than {train_per_class} asked for")

@@ -89,12 +89,25 @@ def check_image(source: bytes | str | Path, what: str, max_pixels: int = MAX_PIX
     (JPEG at 1/8 scale) to find truncated or corrupt data, which OpenCV would
     report only on stderr. VisionError names what is wrong.
     """
-    if isinstance(source, (str, Path)) and not Path(source).is_file():
-        raise VisionError(f"cannot read {what}: no such file")
-    if isinstance(source, bytes) and not source:
-        raise VisionError(f"cannot read {what}: it is empty")
+    if isinstance(source, bytes):
+        stream = io.BytesIO(source)
+    elif not Path(source).is_file():
+        raise VisionError(f"{what} does not exist or is not a file")
+    else:
+        try:
+            stream = open(source, "rb")  # noqa: SIM115 - closed below, after Pillow read it
+        except OSError as exc:
+            raise VisionError(f"cannot read {what}: {exc.strerror or exc}") from exc
+    with stream:
+        return _check_stream(stream, what, max_pixels, min_side)
+
+
+def _check_stream(stream, what: str, max_pixels: int, min_side: int) -> tuple[int, int]:
+    if stream.read(1) == b"":
+        raise VisionError(f"{what} is empty, not an image")
+    stream.seek(0)
     try:
-        with Image.open(io.BytesIO(source) if isinstance(source, bytes) else source, formats=FORMATS) as image:
+        with Image.open(stream, formats=FORMATS) as image:
             width, height = image.size
             if width * height > max_pixels:
                 raise VisionError(f"{what} is {width}x{height} pixels, more than the {max_pixels} amos decodes")
@@ -105,9 +118,9 @@ def check_image(source: bytes | str | Path, what: str, max_pixels: int = MAX_PIX
     except VisionError:
         raise
     except Image.DecompressionBombError as exc:
-        raise VisionError(f"{what} is larger than the {max_pixels} pixels amos decodes: {exc}") from exc
+        raise VisionError(f"{what} declares over {2 * Image.MAX_IMAGE_PIXELS} pixels, more than the {max_pixels} amos decodes") from exc
     except Exception as exc:  # Pillow's plugins raise OSError, SyntaxError, struct.error, ValueError... on bad bytes
-        raise VisionError(f"cannot read {what}: {_reason(exc)}") from exc
+        raise VisionError(f"{what} is not a readable image: {_reason(exc)}") from exc
     return width, height
 
 
@@ -126,13 +139,13 @@ def decode_image(data: bytes, what: str, max_pixels: int = MAX_PIXELS) -> np.nda
 def _opencv_decode(data: bytes, what: str) -> np.ndarray:
     image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if image is None:
-        raise VisionError(f"cannot read {what}: OpenCV cannot decode it")
+        raise VisionError(f"{what} is not a readable image: OpenCV cannot decode it")
     return image
 
 
 def read_image(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
     """Read an image file as BGR uint8 (H, W, 3); VisionError when it is missing, too large or not an image."""
-    what = f"image {path}"
+    what = str(path)
     check_image(path, what, max_pixels)
     try:
         data = Path(path).read_bytes()
