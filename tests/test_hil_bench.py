@@ -18,6 +18,7 @@ def _check(result) -> None:
     assert result.passed, "; ".join(f"{c.name}: {c.detail}" for c in result.evaluation.failures)
 
 
+@pytest.mark.usefixtures("bench_model")  # made once, not by two pytest-xdist workers at a time
 @pytest.mark.parametrize("name", ["fig12a", "fig12b", "misclassification"])
 def test_course(hil_run, name: str) -> None:
     result = hil_run(SCENARIOS / f"{name}.toml")
@@ -37,6 +38,7 @@ def test_fault_ends_in_the_documented_outcome(hil_run, name: str) -> None:
 
 
 @pytest.mark.realtime
+@pytest.mark.usefixtures("bench_model")
 def test_realtime_loop_keeps_its_period_and_jitter(hil_run) -> None:
     result = hil_run(SCENARIOS / "realtime-floor.toml")
     _check(result)
