@@ -24,7 +24,7 @@ import numpy as np
 
 from amos.vision.images import motion_blur, read_image
 from amos.vision.training import train_classifier
-from hil.runner import SHARED_TERRAIN, TRAIN_PER_CLASS, _sorted_images, link_block
+from hil.runner_model import SHARED_TERRAIN, TRAIN_PER_CLASS, _sorted_images, link_block
 
 CANDIDATE_MODELS = {
     "sift-320": {"features": "sift", "max_side": 320},

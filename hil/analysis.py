@@ -435,19 +435,27 @@ def cycles_between(analysis: GaitAnalysis, start: int, stop: int) -> list[Cycle]
     return [c for c in analysis.cycles if start <= c.start < stop]
 
 
-def settle_latency(cycles: Sequence[Cycle], event_step: int, gait: str, run: int = 2) -> float | None:
-    """Cycles from event_step until the gait is settled, or None if it never is.
+def settled_cycle(cycles: Sequence[Cycle], event_step: int, gait: str, run: int = 2) -> Cycle | None:
+    """The cycle at which the gait is settled after event_step, or None if it never is.
 
     Settled: the first cycle starting at or after event_step that begins a run
-    of ``run`` consecutive cycles labelled ``gait`` (or runs to the end). The
-    latency is (that cycle's start − event_step) / its period.
+    of ``run`` consecutive cycles labelled ``gait`` (or runs to the end).
     """
     after = [c for c in cycles if c.start >= event_step]
     for i, c in enumerate(after):
         window = after[i : i + run]
         if all(w.gait == gait for w in window):
-            return (c.start - event_step) / c.period_steps
+            return c
     return None
+
+
+def settle_latency(cycles: Sequence[Cycle], event_step: int, gait: str, run: int = 2) -> float | None:
+    """Cycles from event_step until the gait is settled (see settled_cycle), or None if it never is.
+
+    The latency is (the settled cycle's start − event_step) / its period.
+    """
+    c = settled_cycle(cycles, event_step, gait, run)
+    return None if c is None else (c.start - event_step) / c.period_steps
 
 
 def synthesize(

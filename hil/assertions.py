@@ -38,11 +38,12 @@ import numpy as np
 from hil.analysis import (
     LEG_NAMES,
     UNKNOWN,
+    Cycle,
     GaitAnalysis,
     GaitRule,
     analyze,
     lift_offs,
-    settle_latency,
+    settled_cycle,
 )
 from hil.scenario import Scenario
 
@@ -195,141 +196,248 @@ def _fault_start_s(scenario: Scenario) -> float:
     return min(times) if times else 0.0
 
 
-def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None) -> Evaluation:
-    """Every check of the scenario's expectations against the observation."""
-    rule = rule or GaitRule()
-    exp = scenario.expect
-    analysis = analyze(obs.foot, rule)
-    cycles = analysis.cycles
-    n = len(obs.foot)
-    checks: list[Check] = []
-    period = obs.period_s
+def gait_switches(decisions: Sequence[tuple[int, str, float]]) -> list[tuple[int, str, str]]:
+    """(step, old gait, new gait) of every decision that changed c."""
+    switches = []
+    prev_c = decisions[0][2] if decisions else None
+    prev_gait = decisions[0][1] if decisions else UNKNOWN
+    for step, gait, c in decisions[1:]:
+        if c != prev_c:
+            switches.append((step, prev_gait, gait))
+        prev_c, prev_gait = c, gait
+    return switches
 
-    # -- outcome -------------------------------------------------------------------------
-    outcome = outcome_of(obs.summary)
-    checks.append(Check("exit", outcome == exp.exit,
-                        f"expected {exp.exit}, got {outcome} ({obs.summary.get('stop_reason', '?')})"))
 
-    # -- segment spans -------------------------------------------------------------------
+def segment_starts(scenario: Scenario, obs: Observation) -> list[int | None]:
+    """The step each segment starts at (the first: 0; None: never reached)."""
     boundaries = scenario.boundaries_m()
-    starts_m = [0.0, *boundaries]
     if obs.x_m is not None:
         cross = crossing_steps(obs.x_m, boundaries)
     else:  # the robot: segments follow the stack's switches
         switch_steps = [s for s, _, _ in obs.decisions[1:]]
         cross = [switch_steps[i] if i < len(switch_steps) else None for i in range(len(boundaries))]
-    seg_start: list[int | None] = [0, *cross]
+    return [0, *cross]
 
-    # -- transitions ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Context:
+    """What every check reads: the scenario, the observation, its analysis and segment starts."""
+
+    scenario: Scenario
+    obs: Observation
+    analysis: GaitAnalysis
+    seg_start: list[int | None]
+    switches: list[tuple[int, str, str]]
+
+    @property
+    def starts_m(self) -> list[float]:
+        return [0.0, *self.scenario.boundaries_m()]
+
+
+def check_exit(ctx: _Context, outcome: str) -> Check:
+    exp = ctx.scenario.expect
+    return Check("exit", outcome == exp.exit,
+                 f"expected {exp.exit}, got {outcome} ({ctx.obs.summary.get('stop_reason', '?')})")
+
+
+def _boundary_of(ctx: _Context, step: int, new: str) -> int | None:
+    """The segment a switch into `new` belongs to: the nearest crossing into a segment expecting it."""
+    segs = ctx.scenario.segments
+    cand = [i for i in range(len(segs)) if segs[i].gait == new and ctx.seg_start[i] is not None]
+    return min(cand, key=lambda i: abs(ctx.seg_start[i] - step), default=None)
+
+
+def transition_of(ctx: _Context, step: int, old: str, new: str) -> tuple[Transition, int | None, Cycle | None]:
+    """One gait switch measured: (the transition, its segment, the cycle the new gait settled at)."""
+    cycles = ctx.analysis.cycles
+    settled = settled_cycle(cycles, step, new)
+    settle = settle_old = None
+    if settled is not None:
+        settle = (settled.start - step) / settled.period_steps
+        before = [c.period_steps for c in cycles if c.stop <= step][-3:]
+        settle_old = (settled.start - step) / float(np.median(before)) if before else None
+    seg = _boundary_of(ctx, step, new)
+    latency = None
+    if seg is not None and settled is not None:
+        latency = (settled.start - ctx.seg_start[seg]) / settled.period_steps
+    period = ctx.obs.period_s
+    return Transition(
+        at_s=step * period, from_gait=old, to_gait=new, latency_cycles=latency, settle_cycles=settle,
+        boundary_m=ctx.starts_m[seg] if seg is not None else None, settle_cycles_old=settle_old,
+    ), seg, settled
+
+
+def check_transition(ctx: _Context, t: Transition, seg: int) -> Check:
+    """A switch at a boundary settles within max_transition_cycles of the body crossing it."""
+    limit = ctx.scenario.expect.max_transition_cycles
+    ok = t.latency_cycles is not None and t.latency_cycles <= limit
+    return Check(
+        f"transition {t.from_gait}→{t.to_gait} at {ctx.starts_m[seg]:g} m", ok,
+        f"settled {t.latency_cycles:.2f} cycles after the body crossed (limit {limit:g})"
+        if t.latency_cycles is not None else f"{t.to_gait} never settled after the switch at {t.at_s:.1f} s",
+    )
+
+
+def check_switches(ctx: _Context) -> Check | None:
+    expected = ctx.scenario.expect.switches
+    if expected is None:
+        return None
+    got = len(ctx.switches)
+    return Check("switches", got == expected, f"expected {expected} gait switch(es), got {got}")
+
+
+def _transitions(ctx: _Context) -> tuple[list[Transition], dict[int, int], list[Check]]:
+    """Every switch measured, the step each segment's gait settled at, and the boundary checks."""
     transitions: list[Transition] = []
     settle_step: dict[int, int] = {}  # segment index → step its gait settled
-    switches = []
-    prev_c = obs.decisions[0][2] if obs.decisions else None
-    prev_gait = obs.decisions[0][1] if obs.decisions else UNKNOWN
-    for step, gait, c in obs.decisions[1:]:
-        if c != prev_c:
-            switches.append((step, prev_gait, gait))
-        prev_c, prev_gait = c, gait
-    for step, old, new in switches:
-        settle = settle_latency(cycles, step, new)
-        settled_at = settle_old = None
-        if settle is not None:
-            first = next(c for c in cycles if c.start >= step and c.start - step == round(settle * c.period_steps))
-            settled_at = first.start
-            before = [c.period_steps for c in cycles if c.stop <= step][-3:]
-            settle_old = (settled_at - step) / float(np.median(before)) if before else None
-        # the boundary this switch belongs to: the nearest crossing into a segment expecting `new`
-        cand = [
-            i for i in range(len(scenario.segments))
-            if scenario.segments[i].gait == new and seg_start[i] is not None
-        ]
-        seg = min(cand, key=lambda i: abs(seg_start[i] - step), default=None)
-        latency = None
-        if seg is not None and settled_at is not None:
-            p_new = next(c.period_steps for c in cycles if c.start == settled_at)
-            latency = (settled_at - seg_start[seg]) / p_new
-            settle_step.setdefault(seg, settled_at)
-        transitions.append(Transition(
-            at_s=step * period, from_gait=old, to_gait=new, latency_cycles=latency,
-            settle_cycles=settle, boundary_m=starts_m[seg] if seg is not None else None,
-            settle_cycles_old=settle_old,
-        ))
-        if seg:  # the first segment has no boundary: the start-up is checked by its gait alone
-            ok = latency is not None and latency <= exp.max_transition_cycles
-            checks.append(Check(
-                f"transition {old}→{new} at {starts_m[seg]:g} m", ok,
-                f"settled {latency:.2f} cycles after the body crossed (limit {exp.max_transition_cycles:g})"
-                if latency is not None else f"{new} never settled after the switch at {step * period:.1f} s",
-            ))
-    if exp.switches is not None:
-        checks.append(Check("switches", len(switches) == exp.switches,
-                            f"expected {exp.switches} gait switch(es), got {len(switches)}"))
+    checks: list[Check] = []
+    for step, old, new in ctx.switches:
+        t, seg, settled = transition_of(ctx, step, old, new)
+        transitions.append(t)
+        if seg is not None and settled is not None:
+            settle_step.setdefault(seg, settled.start)
+        if seg is not None and seg > 0:  # the first segment has no boundary: the start is checked by its gait
+            checks.append(check_transition(ctx, t, seg))
+    return transitions, settle_step, checks
 
-    # -- segments ------------------------------------------------------------------------
-    segments: list[SegmentResult] = []
-    switch_steps = [s for s, _, _ in switches]
-    for i, seg in enumerate(scenario.segments):
-        a = seg_start[i]
-        b = next((s for s in seg_start[i + 1:] if s is not None), n) if a is not None else None
-        if a is None or b is None or b <= a:
-            segments.append(SegmentResult(seg.terrain, seg.gait, "not reached", None, None, None, None, None, 0))
+
+def _span(ctx: _Context, i: int) -> tuple[int, int] | None:
+    """Segment i's steps [a, b), or None when the robot never reached it."""
+    a = ctx.seg_start[i]
+    if a is None:
+        return None
+    b = next((s for s in ctx.seg_start[i + 1:] if s is not None), len(ctx.obs.foot))
+    return (a, b) if b > a else None
+
+
+def _start_settle(ctx: _Context, gait: str) -> int | None:
+    # the start is a transition too: the delay lines fill (82 steps) before the gait shows
+    settled = settled_cycle(ctx.analysis.cycles, 0, gait)
+    return None if settled is None else settled.start
+
+
+def measure_segment(ctx: _Context, i: int, span: tuple[int, int], settled_at: int | None
+                    ) -> tuple[SegmentResult, Counter]:
+    """Segment i's observed gait (over its settled cycles), duty factor and energy."""
+    seg = ctx.scenario.segments[i]
+    a, b = span
+    lo = max(a, settled_at if settled_at is not None else a)
+    hi = min([b, *[s for s, _, _ in ctx.switches if s > lo]])
+    inside = [c for c in ctx.analysis.cycles if lo <= c.start and c.stop <= hi]
+    counts = Counter(c.gait for c in inside)
+    observed = counts.most_common(1)[0][0] if inside else UNKNOWN
+    steps = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
+    duty = float(ctx.analysis.contact[steps].mean()) if steps.size else None
+    dist, e_per_m = _energy(ctx.obs, a, b)
+    period = ctx.obs.period_s
+    return SegmentResult(seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist,
+                         len(inside)), counts
+
+
+def check_segment_gait(ctx: _Context, i: int, result: SegmentResult, counts: Counter) -> Check:
+    need = ctx.scenario.expect.min_cycles
+    ok = result.observed_gait == result.expected_gait and result.settled_cycles >= need
+    return Check(
+        f"segment {i} {result.terrain} gait", ok,
+        f"expected {result.expected_gait}, observed {result.observed_gait} over {result.settled_cycles} "
+        f"settled cycle(s) ({dict(counts)}; need ≥ {need})",
+    )
+
+
+def check_segment_energy(ctx: _Context, i: int, result: SegmentResult) -> Check:
+    lo_e, hi_e = ctx.scenario.segments[i].energy_J_per_m
+    e = result.energy_J_per_m
+    return Check(
+        f"segment {i} {result.terrain} energy", e is not None and lo_e <= e <= hi_e,
+        f"{e:.1f} J/m, bounds [{lo_e:g}, {hi_e:g}]" if e is not None else "no distance walked to divide by",
+    )
+
+
+def _segments(ctx: _Context, settle_step: dict[int, int]) -> tuple[list[SegmentResult], list[Check]]:
+    results: list[SegmentResult] = []
+    checks: list[Check] = []
+    for i, seg in enumerate(ctx.scenario.segments):
+        span = _span(ctx, i)
+        if span is None:
+            results.append(SegmentResult(seg.terrain, seg.gait, "not reached", None, None, None, None, None, 0))
             if seg.gait is not None:
                 checks.append(Check(f"segment {i} {seg.terrain}", False, "the robot never reached it"))
             continue
-        if i == 0 and i not in settle_step and seg.gait is not None:
-            # the start is a transition too: the delay lines fill (82 steps) before the gait shows
-            start_settle = settle_latency(cycles, 0, seg.gait)
-            if start_settle is not None:
-                settle_step[0] = next(c.start for c in cycles if c.start == round(start_settle * c.period_steps))
-        lo = max(a, settle_step.get(i, a))
-        hi = min([b, *[s for s in switch_steps if s > lo]])
-        inside = [c for c in cycles if lo <= c.start and c.stop <= hi]
-        counts = Counter(c.gait for c in inside)
-        observed = counts.most_common(1)[0][0] if inside else UNKNOWN
-        span = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
-        duty = float(analysis.contact[span].mean()) if span.size else None
-        dist, e_per_m = _energy(obs, a, b)
-        segments.append(SegmentResult(
-            seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist, len(inside)))
+        settled_at = settle_step.get(i)
+        if i == 0 and settled_at is None and seg.gait is not None:
+            settled_at = _start_settle(ctx, seg.gait)
+        result, counts = measure_segment(ctx, i, span, settled_at)
+        results.append(result)
         if seg.gait is not None:
-            ok = observed == seg.gait and len(inside) >= exp.min_cycles
-            checks.append(Check(
-                f"segment {i} {seg.terrain} gait", ok,
-                f"expected {seg.gait}, observed {observed} over {len(inside)} settled cycle(s) "
-                f"({dict(counts)}; need ≥ {exp.min_cycles})",
-            ))
+            checks.append(check_segment_gait(ctx, i, result, counts))
         if seg.energy_J_per_m is not None:
-            lo_e, hi_e = seg.energy_J_per_m
-            ok = e_per_m is not None and lo_e <= e_per_m <= hi_e
-            checks.append(Check(
-                f"segment {i} {seg.terrain} energy", ok,
-                f"{e_per_m:.1f} J/m, bounds [{lo_e:g}, {hi_e:g}]" if e_per_m is not None
-                else "no distance walked to divide by",
-            ))
+            checks.append(check_segment_energy(ctx, i, result))
+    return results, checks
 
-    # -- distance, link, stuck legs, loop ---------------------------------------------------
-    if exp.min_distance_m is not None:
-        walked = float(obs.x_m[-1] - obs.x_m[0]) if obs.x_m is not None and len(obs.x_m) else None
-        checks.append(Check("distance", walked is not None and walked >= exp.min_distance_m,
-                            f"walked {walked if walked is None else round(walked, 3)} m, need ≥ {exp.min_distance_m:g}"))
-    if exp.link_failures is not None:
-        lo_f, hi_f = exp.link_failures
-        got = int(obs.summary.get("link_failures", 0))
-        checks.append(Check("link failures", lo_f <= got <= hi_f, f"{got} failed exchange(s), bounds [{lo_f:g}, {hi_f:g}]"))
-    if exp.stuck_legs is not None:
-        from_step = int(math.ceil(_fault_start_s(scenario) / period)) + 90  # the delay line's worth
-        got_legs = _stuck_legs(analysis, from_step)
-        checks.append(Check("stuck legs", got_legs == exp.stuck_legs,
-                            f"expected {list(exp.stuck_legs)} to stop stepping, got {list(got_legs)}"))
-    timing = obs.summary.get("timing") or {}
-    loop = {"period_ms": timing.get("period_median_ms"), "jitter_p99_ms": timing.get("period_p99_abs_jitter_ms")}
-    if exp.loop_period_ms is not None:
-        lo_p, hi_p = exp.loop_period_ms
-        got = loop["period_ms"]
-        checks.append(Check("loop period", got is not None and lo_p <= got <= hi_p,
-                            f"median {got} ms, bounds [{lo_p:g}, {hi_p:g}]"))
-    if exp.loop_jitter_p99_ms is not None:
-        got = loop["jitter_p99_ms"]
-        checks.append(Check("loop jitter", got is not None and got <= exp.loop_jitter_p99_ms,
-                            f"p99 {got} ms, limit {exp.loop_jitter_p99_ms:g}"))
-    return Evaluation(tuple(checks), tuple(segments), tuple(transitions), loop, outcome, analysis, tuple(cross))
+
+def check_distance(ctx: _Context) -> Check | None:
+    need = ctx.scenario.expect.min_distance_m
+    if need is None:
+        return None
+    x = ctx.obs.x_m
+    walked = float(x[-1] - x[0]) if x is not None and len(x) else None
+    return Check("distance", walked is not None and walked >= need,
+                 f"walked {walked if walked is None else round(walked, 3)} m, need ≥ {need:g}")
+
+
+def check_link_failures(ctx: _Context) -> Check | None:
+    bounds = ctx.scenario.expect.link_failures
+    if bounds is None:
+        return None
+    lo_f, hi_f = bounds
+    got = int(ctx.obs.summary.get("link_failures", 0))
+    return Check("link failures", lo_f <= got <= hi_f, f"{got} failed exchange(s), bounds [{lo_f:g}, {hi_f:g}]")
+
+
+def check_stuck_legs(ctx: _Context) -> Check | None:
+    expected = ctx.scenario.expect.stuck_legs
+    if expected is None:
+        return None
+    from_step = int(math.ceil(_fault_start_s(ctx.scenario) / ctx.obs.period_s)) + 90  # the delay line's worth
+    got = _stuck_legs(ctx.analysis, from_step)
+    return Check("stuck legs", got == expected, f"expected {list(expected)} to stop stepping, got {list(got)}")
+
+
+def loop_timing(summary: dict[str, Any]) -> dict[str, float | None]:
+    """The loop's median period and p99 jitter (ms) from the run summary."""
+    timing = summary.get("timing") or {}
+    return {"period_ms": timing.get("period_median_ms"), "jitter_p99_ms": timing.get("period_p99_abs_jitter_ms")}
+
+
+def check_loop_period(ctx: _Context, loop: dict[str, float | None]) -> Check | None:
+    bounds = ctx.scenario.expect.loop_period_ms
+    if bounds is None:
+        return None
+    lo_p, hi_p = bounds
+    got = loop["period_ms"]
+    return Check("loop period", got is not None and lo_p <= got <= hi_p, f"median {got} ms, bounds [{lo_p:g}, {hi_p:g}]")
+
+
+def check_loop_jitter(ctx: _Context, loop: dict[str, float | None]) -> Check | None:
+    limit = ctx.scenario.expect.loop_jitter_p99_ms
+    if limit is None:
+        return None
+    got = loop["jitter_p99_ms"]
+    return Check("loop jitter", got is not None and got <= limit, f"p99 {got} ms, limit {limit:g}")
+
+
+def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None) -> Evaluation:
+    """Every check of the scenario's expectations against the observation."""
+    ctx = _Context(scenario, obs, analyze(obs.foot, rule or GaitRule()), segment_starts(scenario, obs),
+                   gait_switches(obs.decisions))
+    outcome = outcome_of(obs.summary)
+    transitions, settle_step, transition_checks = _transitions(ctx)
+    segments, segment_checks = _segments(ctx, settle_step)
+    loop = loop_timing(obs.summary)
+    checks = [
+        check_exit(ctx, outcome), *transition_checks, check_switches(ctx), *segment_checks,
+        check_distance(ctx), check_link_failures(ctx), check_stuck_legs(ctx),
+        check_loop_period(ctx, loop), check_loop_jitter(ctx, loop),
+    ]
+    return Evaluation(tuple(c for c in checks if c is not None), tuple(segments), tuple(transitions), loop,
+                      outcome, ctx.analysis, tuple(ctx.seg_start[1:]))

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-import hil.runner as runner
+import hil.runner_model as runner
+import hil.runner_processes as processes
 from hil.scenario import load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "hil" / "scenarios"
@@ -51,15 +52,15 @@ def test_one_model_per_image_source(tmp_path: Path) -> None:
 
 
 def test_emulator_command_per_mode(tmp_path: Path) -> None:
-    lockstep = runner.Emulator(load_scenario(SCENARIOS / "fig12a.toml"), tmp_path, tmp_path, rt_priority=40)
+    lockstep = processes.Emulator(load_scenario(SCENARIOS / "fig12a.toml"), tmp_path, tmp_path, rt_priority=40)
     assert "--no-wire-time" in lockstep.cmd and lockstep.rt_priority == 0
-    assert lockstep.cmd[lockstep.cmd.index("--camera-size") + 1] == runner.CAMERA_SIZE
-    realtime = runner.Emulator(load_scenario(SCENARIOS / "realtime-floor.toml"), tmp_path, tmp_path, rt_priority=40)
+    assert lockstep.cmd[lockstep.cmd.index("--camera-size") + 1] == processes.CAMERA_SIZE
+    realtime = processes.Emulator(load_scenario(SCENARIOS / "realtime-floor.toml"), tmp_path, tmp_path, rt_priority=40)
     assert "--no-wire-time" not in realtime.cmd and realtime.rt_priority == 40
 
 
 def test_a_model_that_cannot_be_trained_is_a_runner_error(tmp_path: Path) -> None:
     (tmp_path / "data" / "floor").mkdir(parents=True)
-    with pytest.raises(runner.RunnerError, match="cannot train a terrain model"):
+    with pytest.raises(processes.RunnerError, match="cannot train a terrain model"):
         runner.ensure_model(tmp_path / "m.npz", tmp_path / "data", None)
     assert not (tmp_path / "m.npz").exists()

@@ -1,0 +1,107 @@
+"""The run's capture: the stack's MCAP plus the emulator's truth and the bench's checks, and the
+observation the checks read from it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_TOPIC_TRUTH = "/emulator/truth"
+_TOPIC_ASSERT = "/hil/assertions"
+
+
+def read_truth(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            break  # a line cut off when the emulator stopped
+    return out
+
+
+def observation_from(capture: Any, truth: list[dict[str, Any]], summary: dict[str, Any]):
+    """An assertions.Observation from the stack's capture and the emulator's truth."""
+    from hil.assertions import Observation
+
+    sensors = capture.topic("/mboard/sensors")
+    steps_total = int(summary.get("steps") or (sensors[-1].message["step"] + 1 if sensors else 0))
+    foot = np.ones((steps_total, 6))
+    current = np.zeros(steps_total)
+    have = np.zeros(steps_total, dtype=bool)
+    for m in sensors:
+        s = int(m.message["step"])
+        if 0 <= s < steps_total:
+            foot[s] = m.message["foot"]
+            current[s] = m.message["current_A"]
+            have[s] = True
+    # a step without a reply (fault) keeps the previous reading
+    for s in range(1, steps_total):
+        if not have[s] and have[s - 1]:
+            foot[s], current[s], have[s] = foot[s - 1], current[s - 1], True
+    decisions = tuple(
+        (int(m.message["step"]), str(m.message["gait"]), float(m.message["c"]))
+        for m in capture.topic("/gait/decision")
+    )
+    x = None
+    if truth:
+        xs = np.array([t["x_m"] for t in truth], dtype=np.float64)
+        # The state after the motor frame of stack step s (the emulator's frame count s + 1): in
+        # lockstep that is the emulator's step s + 1; in real time the emulator steps on its own clock.
+        frames = np.array([t.get("frames", t["step"]) for t in truth], dtype=np.float64)
+        last = np.flatnonzero(np.diff(np.append(frames, np.inf)) > 0)  # the last row of each frame count
+        x = np.interp(np.arange(steps_total) + 1, frames[last], xs[last])
+    return Observation(foot=foot, current_A=current, decisions=decisions, summary=summary, x_m=x)
+
+
+def truth_offset_ns(stack_capture: Any, truth: list[dict[str, Any]]) -> int:
+    """What to add to the truth's times (emulator seconds since its start) to put them on the stack's clock.
+
+    Lockstep: 0 (both count control periods from 0). Real time: the stack logs
+    wall-clock times; the truth row that first shows frame k + 1 belongs to
+    stack step k, and the median difference of their times is the offset.
+    """
+    steps = {int(m.message["step"]): m.log_time_ns for m in stack_capture.topic("/control/neurons")}
+    if not steps or not truth or steps.get(0, 0) < 10**15:  # lockstep log times start at 0
+        return 0
+    first: dict[int, float] = {}
+    for t in truth:
+        first.setdefault(int(t.get("frames", -1)), float(t["t_s"]))
+    diffs = [steps[k] - first[k + 1] * 1e9 for k in steps if k + 1 in first]
+    return int(np.median(diffs)) if diffs else 0
+
+
+def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], checks: dict[str, Any],
+                  metadata: dict[str, str]) -> Path:
+    """Write the stack's messages, the truth and the checks into one MCAP file."""
+    from amos.capture import Recorder
+
+    meta = {}
+    for record in stack_capture.metadata.values():
+        meta.update(record)
+    meta.update(metadata)
+    last_ns = max((m.log_time_ns for m in stack_capture.messages), default=0)
+    with Recorder(out, meta) as rec:
+        for topic, (schema_name, schema) in stack_capture.schemas.items():
+            rec.register(topic, schema_name, schema)
+        rec.register(_TOPIC_TRUTH, "amos.EmulatorTruth",
+                     {"type": "object", "title": "amos.EmulatorTruth",
+                      "description": "the emulator's ground truth of one step (never seen by the stack)",
+                      "additionalProperties": True})
+        rec.register(_TOPIC_ASSERT, "amos.HilAssertions",
+                     {"type": "object", "title": "amos.HilAssertions",
+                      "description": "the bench's checks of this run", "additionalProperties": True})
+        # Truth interleaved by log time, so a cut-off capture still has the truth of the steps it keeps.
+        items = [(m.log_time_ns, m.topic, m.message) for m in stack_capture.messages]
+        offset = truth_offset_ns(stack_capture, truth)
+        items += [(int(round(float(t["t_s"]) * 1e9)) + offset, _TOPIC_TRUTH, t) for t in truth]
+        for t_ns, topic, message in sorted(items, key=lambda item: item[0]):
+            rec.write(topic, message, t_ns)
+        rec.write(_TOPIC_ASSERT, checks, last_ns)
+    return out

@@ -1,0 +1,146 @@
+"""The bench's camera images and terrain model: where images come from, which model goes with them.
+
+Camera images (``[camera] images = "auto"``): the terrain data folder —
+``$AMOS_TERRAIN_DATA`` or ``--data``, default ../shared/data/terrain — where
+it exists, else textures generated once by ``amos-emulator textures`` into
+``models/textures/``. A terrain model is trained when none exists, one per
+image source (``models/bench-terrain.npz`` for the real images,
+``models/bench-generated.npz`` for the textures): on the first 80 % of each
+class's name-sorted files, while the emulator shows the last 20 %.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from hil.runner_processes import RunnerError, run_tool
+from hil.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_TERRAIN = ROOT.parent / "shared" / "data" / "terrain"
+#: Environment variable naming the terrain image folder (<dir>/<class>/<image>).
+DATA_ENV = "AMOS_TERRAIN_DATA"
+MODELS_DIR = ROOT / "models"
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
+#: Training images per class for the bench's model (the paper used 39).
+TRAIN_PER_CLASS = 40
+#: Generated textures per class when the real images are absent (the first 80 % train).
+TEXTURES_PER_CLASS = 60
+#: The bench model's parameters (amos.vision.TerrainClassifier); chosen with
+#: benchmarks/hil_model_select.py: see benchmarks/RESULTS-hil.md.
+BENCH_MODEL = {"features": "sift", "max_side": 240}
+
+
+def _sorted_images(folder: Path) -> list[Path]:
+    # The emulator slices each class's name-sorted list; use the same order.
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def link_block(source: Path, dest: Path, lo: float, hi: float) -> Path:
+    """Symlink the [lo, hi) fraction of each class of a labelled folder into dest/<class>/."""
+    for cls in sorted(p for p in source.iterdir() if p.is_dir()):
+        files = _sorted_images(cls)
+        a, b = int(lo * len(files)), int(hi * len(files))
+        (dest / cls.name).mkdir(parents=True, exist_ok=True)
+        for f in files[a:b]:
+            target = dest / cls.name / f.name
+            if not target.exists():
+                target.symlink_to(f.resolve())
+    return dest
+
+
+
+def terrain_data(data: Path | None = None) -> Path:
+    """The terrain image folder: ``data``, else $AMOS_TERRAIN_DATA, else ../shared/data/terrain."""
+    if data is not None:
+        return Path(data)
+    env = os.environ.get(DATA_ENV)
+    return Path(env) if env else SHARED_TERRAIN
+
+
+def image_source(scenario: Scenario, work: Path = MODELS_DIR, data: Path | None = None) -> Path | None:
+    """The image folder the emulator shows, or None for no camera.
+
+    "auto": the terrain data folder (see terrain_data) where it exists, else
+    textures generated into ``work/textures``.
+    """
+    images = scenario.camera.images
+    if images == "none":
+        return None
+    folder = terrain_data(data)
+    if images == "auto" and folder.is_dir():
+        return folder
+    if images == "auto":
+        log.warning("no terrain images at %s: using generated textures", folder)
+    if images in ("auto", "generated"):
+        return generated_textures(work / "textures", TEXTURES_PER_CLASS)
+    path = Path(images)
+    if not path.is_absolute() and scenario.path is not None:
+        path = scenario.path.parent / path
+    if not path.is_dir():
+        raise RunnerError(f"camera.images: {path} is not a folder of <class>/<image>")
+    return path
+
+
+def generated_textures(dest: Path, per_class: int = TEXTURES_PER_CLASS) -> Path:
+    """Labelled textures from `amos-emulator textures` (made once per folder)."""
+    if not dest.is_dir():
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix=".textures-", dir=dest.parent) as tmp:
+            out = Path(tmp) / "out"
+            log.warning("generating %d terrain textures per class into %s (once)", per_class, dest)
+            run_tool([sys.executable, "-m", "emulator", "textures", "--out", out, "--per-class", per_class],
+                      "amos-emulator textures")
+            out.rename(dest)  # a killed run leaves no half-made folder
+    return dest
+
+
+def default_model(images: Path) -> Path:
+    """The bench's model file for an image source (one model per source)."""
+    images = Path(images).resolve()
+    if images == (MODELS_DIR / "textures").resolve():
+        name = "generated"
+    elif images == SHARED_TERRAIN.resolve():
+        name = "terrain"
+    else:
+        name = f"{images.name}-{hashlib.sha256(str(images).encode()).hexdigest()[:8]}"
+    return MODELS_DIR / f"bench-{name}.npz"
+
+
+def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
+    """Train the terrain model into `model` unless it exists; returns its path.
+
+    Trains BENCH_MODEL on TRAIN_PER_CLASS images, evenly spaced over the part of each class the
+    emulator does not show (the block before image_range's start), so the bench
+    never classifies a training image.
+    """
+    if model.is_file():
+        return model
+    from amos.vision import VisionError
+    from amos.vision.training import train_classifier
+
+    model.parent.mkdir(parents=True, exist_ok=True)
+    start = float(image_range.partition(":")[0]) if image_range else 0.0
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="amos-train-") as tmp:
+        data = link_block(images, Path(tmp) / "data", 0.0, start) if start > 0 else images
+        log.warning("training the terrain model %s on %s (once)", model, images)
+        try:
+            classifier, _ = train_classifier(data, train_per_class=TRAIN_PER_CLASS, test_blocks=0,
+                                             evaluate_test=False, **BENCH_MODEL)
+        except VisionError as exc:
+            raise RunnerError(f"cannot train a terrain model on {images}: {exc}") from None
+        partial = model.with_suffix(".partial.npz")
+        classifier.save(partial)
+        partial.replace(model)  # a run killed while training leaves no half-written model
+    log.warning("trained %s in %.0f s", model, time.perf_counter() - t0)
+    return model
+

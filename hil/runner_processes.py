@@ -1,0 +1,143 @@
+"""The bench's child processes: the emulator on a pty, the stack (`python -m amos run`), one-shot tools.
+
+Real-time runs start the emulator under SCHED_FIFO at a lower priority than
+the stack's loop (a real board answers on time whatever the PC does); where
+that is not permitted it runs with normal scheduling and a warning is logged.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from hil.errors import HilError
+from hil.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+#: The emulator camera's picture size: the bench model shrinks frames to 240 px
+#: anyway, and a quarter of the robot's 640x360 pixels costs a quarter to render,
+#: JPEG-code, send and record (benchmarks/RESULTS-hil.md).
+CAMERA_SIZE = "320x180"
+#: SCHED_FIFO priority asked for in real-time runs (the stack falls back without privilege).
+RT_PRIORITY = 50
+#: ... and for the emulator in real-time runs, below the loop: a real MBoard answers on time
+#: whatever the PC is doing; an emulator starved by other processes would show as loop jitter.
+EMULATOR_RT_PRIORITY = 40
+#: Seconds to wait for the emulator's "ready" line.
+EMULATOR_START_S = 30.0
+
+
+class RunnerError(HilError):
+    """The bench could not start or finish a run (emulator, stack, model, capture)."""
+
+
+
+def run_tool(cmd: Sequence[str], what: str, timeout: float = 3600) -> subprocess.CompletedProcess:
+    log.info("running %s", " ".join(map(str, cmd)))
+    proc = subprocess.run(list(map(str, cmd)), capture_output=True, text=True, timeout=timeout)
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise RunnerError(f"{what} failed (exit {proc.returncode}): {tail}")
+    return proc
+
+
+
+class Emulator:
+    """The emulator as a child process; ``start`` returns its start-up lines."""
+
+    def __init__(self, scenario: Scenario, run_dir: Path, images: Path | None, rt_priority: int = 0) -> None:
+        self.rt_priority = rt_priority if scenario.mode == "realtime" else 0
+        self.course = run_dir / "course.toml"
+        self.course.write_text(scenario.course_toml(), encoding="utf-8")
+        self.truth = run_dir / "truth.jsonl"
+        self.link = run_dir / "tty"
+        self.cmd = [
+            sys.executable, "-m", "emulator", "--link", str(self.link), "--mode", scenario.mode,
+            "--course", str(self.course), "--truth", str(self.truth), "--seed", str(scenario.seed),
+        ]
+        if scenario.mode == "lockstep":
+            # The line's byte times only matter against a wall clock; in lockstep they only slow the run.
+            self.cmd.append("--no-wire-time")
+        if images is not None:
+            self.cmd += ["--camera-port", "0", "--images", str(images), "--camera-size", CAMERA_SIZE]
+            if scenario.camera.image_range:
+                self.cmd += ["--image-range", scenario.camera.image_range]
+        self.stderr_path = run_dir / "emulator.log"
+        self.proc: subprocess.Popen | None = None
+        self.info: dict[str, str] = {}
+
+    def start(self) -> dict[str, str]:
+        self._err = open(self.stderr_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop
+        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=self._err, text=True,
+                                     preexec_fn=_fifo(self.rt_priority) if self.rt_priority else None)
+        if self.rt_priority and os.sched_getscheduler(self.proc.pid) != os.SCHED_FIFO:
+            log.warning("the emulator runs with normal scheduling (SCHED_FIFO %d not permitted): "
+                        "its replies may come late and count as loop jitter", self.rt_priority)
+        deadline = time.monotonic() + EMULATOR_START_S
+        assert self.proc.stdout is not None
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            key, _, value = line.strip().partition(" ")
+            if key == "ready":
+                return self.info
+            self.info[key] = value
+        self.stop()
+        err = self.stderr_path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+        raise RunnerError(f"the emulator did not start: {err[-1] if err else 'no output'} "
+                          f"(command: {' '.join(self.cmd)})")
+
+    def cpu_s(self) -> float | None:
+        """CPU seconds (user + system) the running emulator has used so far; None when unknown."""
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (AttributeError, OSError, ValueError, IndexError):
+            return None
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if getattr(self, "_err", None) is not None:
+            self._err.close()
+
+
+def _fifo(priority: int):
+    """A preexec_fn that puts the child under SCHED_FIFO at priority, if permitted."""
+
+    def apply() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:
+            pass  # the parent sees the policy and warns
+
+    return apply
+
+
+def run_stack_process(args: Sequence[str], timeout: float) -> dict[str, Any]:
+    """Run `python -m amos run ... --json` and return its summary."""
+    cmd = [sys.executable, "-m", "amos", "run", *map(str, args), "--json"]
+    log.info("stack: %s", " ".join(cmd))
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise RunnerError(f"the stack did not finish within {timeout:.0f} s") from None
+    try:
+        return json.loads(proc.stdout)
+    except json.JSONDecodeError:
+        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise RunnerError(f"the stack failed (exit {proc.returncode}): {tail}") from None
+

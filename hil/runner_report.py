@@ -1,0 +1,99 @@
+"""A bench run's result and its report: the table, the JSON and the gait diagram."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hil.assertions import Evaluation
+from hil.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """One scenario run: the evaluation plus where its files are."""
+
+    scenario: Scenario
+    evaluation: Evaluation
+    summary: dict[str, Any]
+    run_dir: Path
+    capture: Path
+    diagram: Path
+    wall_s: float
+    #: Wall seconds of the run's phases (model_s, emulator_start_s, stack_process_s, stack_run_s,
+    #: check_s) and CPU seconds of the stack (with its classifier process) and the emulator.
+    phases: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        return self.evaluation.passed
+
+    def to_dict(self) -> dict[str, Any]:
+        ev = self.evaluation
+        return {
+            "scenario": self.scenario.name,
+            "passed": ev.passed,
+            "outcome": ev.outcome,
+            "segments": [s.to_dict() for s in ev.segments],
+            "transitions": [t.to_dict() for t in ev.transitions],
+            "loop": ev.loop,
+            "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in ev.checks],
+            "failures": [f"{c.name}: {c.detail}" for c in ev.failures],
+            "analysis": ev.analysis.to_dict(),
+            "capture": str(self.capture),
+            "gait_diagram": str(self.diagram),
+            "run_dir": str(self.run_dir),
+            "wall_s": round(self.wall_s, 3),
+            "phases": self.phases,
+            "steps": self.summary.get("steps"),
+            "warnings": list(self.summary.get("warnings", ())),
+        }
+
+
+def format_table(result: BenchResult) -> str:
+    """The human-readable report of a run."""
+    ev = result.evaluation
+    lines = [f"{result.scenario.name}: {'PASSED' if ev.passed else 'FAILED'} "
+             f"(outcome {ev.outcome}, {result.summary.get('steps')} steps, {result.wall_s:.1f} s)", ""]
+    lines.append(f"{'segment':<10} {'expected':<9} {'observed':<11} {'duty':>5} {'J/m':>8} {'from s':>7} {'to s':>7}")
+    for s in ev.segments:
+        def f(v: Any, fmt: str) -> str:
+            return format(v, fmt) if isinstance(v, (int, float)) else "-"
+        lines.append(f"{s.terrain:<10} {s.expected_gait or '-':<9} {s.observed_gait:<11} {f(s.duty_factor, '5.2f'):>5} "
+                     f"{f(s.energy_J_per_m, '8.1f'):>8} {f(s.start_s, '7.1f'):>7} {f(s.stop_s, '7.1f'):>7}")
+    if ev.transitions:
+        lines += ["", f"{'switch at s':>11}  {'from':<9} {'to':<9} {'cycles after boundary':>21} "
+                      f"{'after switch (new/old gait cycles)':>34}"]
+        for t in ev.transitions:
+            lat = "-" if t.latency_cycles is None else f"{t.latency_cycles:.2f}"
+            st = "-" if t.settle_cycles is None else f"{t.settle_cycles:.2f}"
+            old = "-" if t.settle_cycles_old is None else f"{t.settle_cycles_old:.2f}"
+            lines.append(f"{t.at_s:>11.1f}  {t.from_gait:<9} {t.to_gait:<9} {lat:>21} {st + ' / ' + old:>34}")
+    if ev.loop.get("period_ms") is not None:
+        lines += ["", f"loop period {ev.loop['period_ms']:.2f} ms, jitter p99 {ev.loop['jitter_p99_ms']:.2f} ms"]
+        lines += [f"  warning: {w}" for w in result.summary.get("warnings", ()) if "real-time priority" in w]
+    lines += ["", "checks:"]
+    lines += [f"  {'ok  ' if c.passed else 'FAIL'} {c.name}: {c.detail}" for c in ev.checks]
+    lines += ["", f"capture       {result.capture}", f"gait diagram  {result.diagram}"]
+    return "\n".join(lines)
+
+
+def checks_record(evaluation: Evaluation) -> dict[str, Any]:
+    """The /hil/assertions message of a run: verdict, checks, segments and transitions."""
+    return {
+        "passed": evaluation.passed,
+        "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in evaluation.checks],
+        "segments": [s.to_dict() for s in evaluation.segments],
+        "transitions": [t.to_dict() for t in evaluation.transitions],
+    }
+
+
+def draw_diagram(scenario: Scenario, evaluation: Evaluation, path: Path) -> Path:
+    """The run's gait diagram with its segment starts and gait switches."""
+    from hil.analysis import plot_gait_diagram
+
+    segments = [(s.start_s, s.terrain) for s in evaluation.segments if s.start_s is not None]
+    events = [(t.at_s, f"→{t.to_gait}") for t in evaluation.transitions]
+    return plot_gait_diagram(evaluation.analysis.contact, path, title=f"{scenario.name}: {scenario.description}",
+                             segments=segments, cycles=evaluation.analysis.cycles, events=events)
