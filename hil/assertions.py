@@ -1,14 +1,18 @@
 """Check a run against its scenario: gait per segment, transitions, energy, loop timing, outcome.
 
 Inputs are what the stack received and decided (``Observation``: decoded foot
-contacts and current per step, its gait decisions, its run summary) plus,
-where there is one, the emulator's ground truth of the body position (on the
-robot: none; segments then follow the stack's own switches and the
-scenario's lengths). ``evaluate`` returns every check with its reason.
+contacts and current per step, its gait decisions, its run summary) plus
+where the body was: the emulator's ground truth of its position, or on the
+robot the steps at which it crossed each boundary (``marks``: the operator,
+a light barrier, a motion-capture log). Boundaries never come from the
+stack's own decisions; with neither truth nor marks the segment and
+transition checks are "not checked" (``Check.passed`` None), never a pass or
+a fail. ``evaluate`` returns every check with its reason.
 
 Definitions:
 
-- a segment's span: the steps while the body is over it (truth x);
+- a segment's span: the steps while the body is over it (truth x, or from
+  its start mark to the next mark);
 - a transition: a gait switch of the stack (``/gait/decision`` with a new
   c). Its ``settle_cycles`` count from the switch (the classification that
   triggered it) to the first of two consecutive cycles of the new gait, in
@@ -23,7 +27,9 @@ Definitions:
 - a segment's observed gait: the majority label of its cycles once settled,
   i.e. after the transition into it settled and before the next switch;
 - energy per metre (paper eq. 1): Σ I·5 V·Δt over the span / distance walked
-  in it, with I the stack's decoded current.
+  in it, with I the stack's decoded current; with marks the distance is the
+  segment's length, so the last segment needs a mark at its end (a mark
+  after the last boundary) to be measured.
 """
 
 from __future__ import annotations
@@ -57,6 +63,8 @@ class Observation:
 
     foot: float (T, 6) decoded contacts (1 = ground); current_A: float (T,);
     x_m: float (T,) body position from the truth, or None on the robot.
+    marks: on the robot, the step at which the body crossed each boundary in
+    order (one more: the end of the last segment), or None without marks.
     decisions: (step, gait, c) of every /gait/decision, the start included.
     summary: the stack's RunSummary dict.
     """
@@ -67,12 +75,19 @@ class Observation:
     summary: dict[str, Any]
     x_m: np.ndarray | None = None
     period_s: float = CONTROL_PERIOD_S
+    marks: tuple[int, ...] | None = None
+
+
+#: Why segment and transition checks are not checked on a run without truth or marks.
+NO_BOUNDARIES = "not checked: no boundaries (no truth and no marks: give --marks FILE or mark at each boundary)"
 
 
 @dataclass(frozen=True)
 class Check:
+    """One check's result; ``passed`` None: not checked (``detail`` says why)."""
+
     name: str
-    passed: bool
+    passed: bool | None
     detail: str
 
 
@@ -127,11 +142,15 @@ class Evaluation:
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
+        return all(c.passed is not False for c in self.checks)
 
     @property
     def failures(self) -> list[Check]:
-        return [c for c in self.checks if not c.passed]
+        return [c for c in self.checks if c.passed is False]
+
+    @property
+    def not_checked(self) -> list[Check]:
+        return [c for c in self.checks if c.passed is None]
 
 
 def _round(v: Any) -> Any:
@@ -162,13 +181,14 @@ def crossing_steps(x_m: np.ndarray, boundaries_m: Sequence[float]) -> list[int |
     return out
 
 
-def _energy(obs: Observation, a: int, b: int) -> tuple[float | None, float | None]:
+def _energy(obs: Observation, a: int, b: int, marked_m: float | None) -> tuple[float | None, float | None]:
+    """(distance, J/m) over steps [a, b): the truth's distance, else marked_m (a span between marks)."""
     if b - a < 2:
         return None, None
     joules = float(np.sum(obs.current_A[a:b]) * SUPPLY_V * obs.period_s)
-    if obs.x_m is None:
-        return None, joules
-    dist = float(obs.x_m[b - 1] - obs.x_m[a])
+    dist = float(obs.x_m[b - 1] - obs.x_m[a]) if obs.x_m is not None else marked_m
+    if dist is None:
+        return None, None
     return dist, (joules / dist if dist > 0.01 else None)
 
 
@@ -208,15 +228,17 @@ def gait_switches(decisions: Sequence[tuple[int, str, float]]) -> list[tuple[int
     return switches
 
 
-def segment_starts(scenario: Scenario, obs: Observation) -> list[int | None]:
-    """The step each segment starts at (the first: 0; None: never reached)."""
+def segment_starts(scenario: Scenario, obs: Observation) -> list[int | None] | None:
+    """The step each segment starts at (the first: 0; None: never reached), from the truth or the
+    marks; then one more, the step the last segment ends at (None: the run ended on it).
+    None without truth or marks."""
     boundaries = scenario.boundaries_m()
     if obs.x_m is not None:
-        cross = crossing_steps(obs.x_m, boundaries)
-    else:  # the robot: segments follow the stack's switches
-        switch_steps = [s for s, _, _ in obs.decisions[1:]]
-        cross = [switch_steps[i] if i < len(switch_steps) else None for i in range(len(boundaries))]
-    return [0, *cross]
+        return [0, *crossing_steps(obs.x_m, boundaries), None]
+    if obs.marks is None:
+        return None
+    marks = list(obs.marks[: len(boundaries) + 1])
+    return [0, *marks, *[None] * (len(boundaries) + 1 - len(marks))]
 
 
 @dataclass(frozen=True)
@@ -226,7 +248,8 @@ class _Context:
     scenario: Scenario
     obs: Observation
     analysis: GaitAnalysis
-    seg_start: list[int | None]
+    #: segment starts and the last segment's end (see segment_starts); None: no boundaries
+    seg_start: list[int | None] | None
     switches: list[tuple[int, str, str]]
 
     @property
@@ -243,6 +266,8 @@ def check_exit(ctx: _Context, outcome: str) -> Check:
 def _boundary_of(ctx: _Context, step: int, new: str) -> int | None:
     """The segment a switch into `new` belongs to: the nearest crossing into a segment expecting it."""
     segs = ctx.scenario.segments
+    if ctx.seg_start is None:
+        return None
     cand = [i for i in range(len(segs)) if segs[i].gait == new and ctx.seg_start[i] is not None]
     return min(cand, key=lambda i: abs(ctx.seg_start[i] - step), default=None)
 
@@ -298,16 +323,21 @@ def _transitions(ctx: _Context) -> tuple[list[Transition], dict[int, int], list[
             settle_step.setdefault(seg, settled.start)
         if seg is not None and seg > 0:  # the first segment has no boundary: the start is checked by its gait
             checks.append(check_transition(ctx, t, seg))
+    if ctx.seg_start is None:
+        checks += [Check(f"transition at {b:g} m", None, NO_BOUNDARIES) for b in ctx.scenario.boundaries_m()]
     return transitions, settle_step, checks
 
 
-def _span(ctx: _Context, i: int) -> tuple[int, int] | None:
-    """Segment i's steps [a, b), or None when the robot never reached it."""
+def _span(ctx: _Context, i: int) -> tuple[int, int, bool] | None:
+    """Segment i's steps [a, b) and whether b is where the body left it (not the end of the run);
+    None when the robot never reached it."""
     a = ctx.seg_start[i]
     if a is None:
         return None
-    b = next((s for s in ctx.seg_start[i + 1:] if s is not None), len(ctx.obs.foot))
-    return (a, b) if b > a else None
+    b = next((s for s in ctx.seg_start[i + 1:] if s is not None), None)
+    n = len(ctx.obs.foot)
+    b, left = (b, True) if b is not None and b <= n else (n, False)
+    return (a, b, left) if b > a else None
 
 
 def _start_settle(ctx: _Context, gait: str) -> int | None:
@@ -316,11 +346,11 @@ def _start_settle(ctx: _Context, gait: str) -> int | None:
     return None if settled is None else settled.start
 
 
-def measure_segment(ctx: _Context, i: int, span: tuple[int, int], settled_at: int | None
+def measure_segment(ctx: _Context, i: int, span: tuple[int, int, bool], settled_at: int | None
                     ) -> tuple[SegmentResult, Counter]:
     """Segment i's observed gait (over its settled cycles), duty factor and energy."""
     seg = ctx.scenario.segments[i]
-    a, b = span
+    a, b, left = span
     lo = max(a, settled_at if settled_at is not None else a)
     hi = min([b, *[s for s, _, _ in ctx.switches if s > lo]])
     inside = [c for c in ctx.analysis.cycles if lo <= c.start and c.stop <= hi]
@@ -328,7 +358,7 @@ def measure_segment(ctx: _Context, i: int, span: tuple[int, int], settled_at: in
     observed = counts.most_common(1)[0][0] if inside else UNKNOWN
     steps = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
     duty = float(ctx.analysis.contact[steps].mean()) if steps.size else None
-    dist, e_per_m = _energy(ctx.obs, a, b)
+    dist, e_per_m = _energy(ctx.obs, a, b, seg.length_m if left else None)
     period = ctx.obs.period_s
     return SegmentResult(seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist,
                          len(inside)), counts
@@ -347,13 +377,30 @@ def check_segment_gait(ctx: _Context, i: int, result: SegmentResult, counts: Cou
 def check_segment_energy(ctx: _Context, i: int, result: SegmentResult) -> Check:
     lo_e, hi_e = ctx.scenario.segments[i].energy_J_per_m
     e = result.energy_J_per_m
+    name = f"segment {i} {result.terrain} energy"
+    if e is None and ctx.obs.x_m is None and result.distance_m is None:
+        return Check(name, None, "not checked: the run ended on this segment (no mark where the body left it)")
     return Check(
-        f"segment {i} {result.terrain} energy", e is not None and lo_e <= e <= hi_e,
+        name, e is not None and lo_e <= e <= hi_e,
         f"{e:.1f} J/m, bounds [{lo_e:g}, {hi_e:g}]" if e is not None else "no distance walked to divide by",
     )
 
 
+def _unbounded_segments(ctx: _Context) -> tuple[list[SegmentResult], list[Check]]:
+    """Without boundaries: every segment, and each of its checks, not checked."""
+    results, checks = [], []
+    for i, seg in enumerate(ctx.scenario.segments):
+        results.append(SegmentResult(seg.terrain, seg.gait, "not checked", None, None, None, None, None, 0))
+        if seg.gait is not None:
+            checks.append(Check(f"segment {i} {seg.terrain} gait", None, NO_BOUNDARIES))
+        if seg.energy_J_per_m is not None:
+            checks.append(Check(f"segment {i} {seg.terrain} energy", None, NO_BOUNDARIES))
+    return results, checks
+
+
 def _segments(ctx: _Context, settle_step: dict[int, int]) -> tuple[list[SegmentResult], list[Check]]:
+    if ctx.seg_start is None:
+        return _unbounded_segments(ctx)
     results: list[SegmentResult] = []
     checks: list[Check] = []
     for i, seg in enumerate(ctx.scenario.segments):
@@ -439,5 +486,6 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
         check_distance(ctx), check_link_failures(ctx), check_stuck_legs(ctx),
         check_loop_period(ctx, loop), check_loop_jitter(ctx, loop),
     ]
+    crossings = tuple(ctx.seg_start[1:-1]) if ctx.seg_start is not None else ()
     return Evaluation(tuple(c for c in checks if c is not None), tuple(segments), tuple(transitions), loop,
-                      outcome, ctx.analysis, tuple(ctx.seg_start[1:]))
+                      outcome, ctx.analysis, crossings)

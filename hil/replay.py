@@ -13,6 +13,7 @@ the capture's stack topics, /emulator/truth and /run/summary, and checked by
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -58,12 +59,14 @@ def scenario_of(capture: Any, override: Path | None = None) -> Any:
 def observation_of(capture: Any) -> tuple[Any, dict[str, Any]]:
     """(hil.assertions.Observation, run summary) rebuilt from a capture as the runner builds them."""
     from hil.runner import observation_from
+    from hil.runner_marks import marks_of
 
     summaries = capture.topic("/run/summary")
     summary = dict(summaries[-1].message) if summaries else {}
     truth = [m.message for m in capture.topic(TRUTH_TOPIC)]
     try:
-        return observation_from(capture, truth, summary), summary
+        obs = observation_from(capture, truth, summary)
+        return dataclasses.replace(obs, marks=marks_of(capture)) if not truth else obs, summary
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise TriageError(f"{capture.path}: a sensor, decision or truth message lacks a field or has "
                           f"a wrong type ({type(exc).__name__}: {exc})") from None

@@ -2,12 +2,31 @@
 
 Without ``--port`` the runner starts the emulator (``python -m emulator``) on a
 pty with the scenario's course, faults and camera images, and reads its
-ground truth; with ``--port`` it drives the real robot (no truth: segments
-follow the stack's switches). The stack always runs as its own process,
-``python -m amos run ... --record``. Afterwards the runner merges the
-stack's capture with the truth (``/emulator/truth``) and the checks
+ground truth. With ``--port`` it drives the real robot, or an emulator an
+operator started by hand as a stand-in: no truth, so the segment boundaries
+come from marks (hil.runner_marks: the operator's Enter presses, or
+``--marks FILE``), never from the stack's own gait switches; without marks
+the segment checks are "not checked". The stack's clock is real time on a
+port unless ``--clock lockstep`` (against an emulator started with ``--mode
+lockstep``). A scenario that needs the emulator (fault injection, truth-only
+checks) is skipped on a port with its reason. With ``--camera`` the model
+(``--model``) is checked against the scenario before the run starts.
+
+The stack always runs as its own process, ``python -m amos run ...
+--record``. Afterwards the runner merges the stack's capture with the truth
+(``/emulator/truth``), the marks (``/hil/marks``) and the checks
 (``/hil/assertions``) into ``runs/<scenario>-<timestamp>/capture.mcap``,
 draws ``gait.png`` and prints a table (or ``--json``).
+
+Operator flow on a port (``--operator``, default when stdin is a terminal):
+a prompt to place the robot at the start and press Enter; without
+``--marks``, a prompt per boundary naming the next terrain, Enter as the
+body crosses it; the stack sends the standing posture when it stops, so the
+robot stands between scenarios. Ctrl-C stops the stack cleanly (it stands)
+and the run is reported as interrupted, not failed.
+
+Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 3 skipped
+(the scenario needs the emulator); 130 interrupted (Ctrl-C).
 
 Lockstep runs switch the emulator's wire time off (``--no-wire-time``): the
 57600 baud byte times only matter against a wall clock. Real-time runs ask
@@ -15,24 +34,29 @@ the stack for SCHED_FIFO (``--rt-priority``) and start the emulator under
 SCHED_FIFO at a lower priority (see hil.runner_processes).
 
 The pieces: hil.runner_model (camera images and the terrain model),
-hil.runner_processes (the emulator and stack processes), hil.runner_capture
-(the merged capture and the observation), hil.runner_report (result, table,
-diagram).
+hil.runner_processes (the emulator and stack processes), hil.runner_marks
+(boundary marks and the operator), hil.runner_capture (the merged capture and
+the observation), hil.runner_report (result, table, diagram).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import resource
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hil.assertions import Evaluation, evaluate
+from hil.errors import HilError
 from hil.runner_capture import merge_capture, observation_from, read_truth
-from hil.runner_model import DATA_ENV, ROOT, default_model, ensure_model, image_source, terrain_data
+from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
+from hil.runner_model import DATA_ENV, ROOT, check_model, default_model, ensure_model, image_source
 from hil.runner_processes import (
     EMULATOR_RT_PRIORITY,
     RT_PRIORITY,
@@ -46,6 +70,17 @@ from hil.scenario import Scenario, load_scenario
 log = logging.getLogger(__name__)
 
 DEFAULT_RUNS = ROOT / "runs"
+#: `amos-hil run` exit codes besides 0 (passed) and 1 (failed, or an error: one line on stderr).
+EXIT_SKIPPED = 3
+EXIT_INTERRUPTED = 130
+
+
+class ScenarioSkipped(HilError):
+    """The scenario cannot run here (it needs the emulator and the run is on a port)."""
+
+    def __init__(self, scenario: str, reason: str) -> None:
+        super().__init__(f"{scenario} skipped on a real port: {reason}")
+        self.scenario, self.reason = scenario, reason
 
 
 def _run_dir(base: Path, name: str) -> Path:
@@ -60,14 +95,14 @@ def _run_dir(base: Path, name: str) -> Path:
     raise RunnerError(f"cannot create a run folder under {base}")
 
 
-def stack_args(scenario: Scenario, record: Path) -> list[str]:
+def stack_args(scenario: Scenario, record: Path, clock: str) -> list[str]:
     """The stack's command-line arguments for a scenario, before the port and camera."""
     args = [
-        "--duration", f"{scenario.duration_s:g}", "--clock", scenario.mode,
+        "--duration", f"{scenario.duration_s:g}", "--clock", clock,
         "--frame-every", str(scenario.frame_every), "--record", str(record),
         "--scenario", scenario.name,
     ]
-    if scenario.mode == "realtime":
+    if clock == "realtime":
         args += ["--rt-priority", str(RT_PRIORITY)]
     if scenario.gait_table_path() is not None:
         args += ["--gaits", str(scenario.gait_table_path())]
@@ -81,6 +116,7 @@ def _start_emulator(scenario: Scenario, run_dir: Path, model: Path | None, data:
     if images is not None:
         t = time.perf_counter()
         model = ensure_model(model or default_model(images), images, scenario.camera.image_range)
+        check_model(model, scenario)
         phases["model_s"] = time.perf_counter() - t
     t = time.perf_counter()
     emulator = Emulator(scenario, run_dir, images, rt_priority=EMULATOR_RT_PRIORITY)
@@ -95,19 +131,9 @@ def _start_emulator(scenario: Scenario, run_dir: Path, model: Path | None, data:
     return emulator, args
 
 
-def _robot_args(port: str, camera: str | None, model: Path | None, data: Path | None) -> list[str]:
-    args = ["--port", port]
-    if camera is not None:
-        model = model or default_model(terrain_data(data))
-        if not Path(model).is_file():
-            raise RunnerError(f"no terrain model at {model}: train one with `amos vision train` or give --model")
-        args += ["--camera", camera, "--model", str(model)]
-    return args
-
-
-def _run_stack(scenario: Scenario, args: list[str], phases: dict[str, float]) -> dict[str, Any]:
+def _run_stack(scenario: Scenario, args: list[str], clock: str, phases: dict[str, float]) -> dict[str, Any]:
     """Run the stack process; its summary, with its wall and CPU seconds in phases."""
-    budget = scenario.duration_s * (1.5 if scenario.mode == "realtime" else 1.0) + 300
+    budget = scenario.duration_s * (1.5 if clock == "realtime" else 1.0) + 300
     t = time.perf_counter()
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     summary = run_stack_process(args, timeout=budget)
@@ -121,27 +147,95 @@ def _run_stack(scenario: Scenario, args: list[str], phases: dict[str, float]) ->
     return summary
 
 
-def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
-               phases: dict[str, float]) -> tuple[Any, Path, Path]:
-    """Evaluate the run; (evaluation, merged capture, gait diagram)."""
-    from amos.capture import read_capture
+@dataclass(frozen=True)
+class Rig:
+    """How a run on a real port (or a hand-started emulator) is driven.
 
-    from hil.assertions import evaluate
+    clock: the stack's clock ("realtime" for a real robot; "lockstep" against
+    an emulator started with --mode lockstep). marks: a marks file (read when
+    the stack has finished, so a light-barrier log written during the run
+    works). operator: prompts and Enter presses (place the robot; without a
+    marks file, one Enter per boundary).
+    """
+
+    port: str
+    camera: str | None = None
+    model: Path | None = None
+    clock: str = "realtime"
+    marks: Path | None = None
+    operator: Operator | None = None
+
+    def marks_for(self, scenario: Scenario, capture: Any) -> list[Mark] | None:
+        if self.marks is not None:
+            if not self.marks.is_file():
+                raise RunnerError(f"no marks file at {self.marks} when the run ended")
+            return read_marks_file(self.marks, scenario)
+        if self.operator is not None:
+            steps = capture.topic("/control/neurons")
+            return self.operator.marks(steps[0].log_time_ns if steps else 0)
+        return None
+
+
+def _rig_run(scenario: Scenario, rig: Rig, args: list[str], phases: dict[str, float]) -> dict[str, Any]:
+    """Drive the stack against the rig's port: check the model, prompt the operator, run."""
+    link_args = ["--port", rig.port]
+    if rig.camera is not None:
+        check_model(rig.model, scenario)
+        link_args += ["--camera", rig.camera, "--model", str(rig.model)]
+    if rig.operator is not None:
+        rig.operator.place(scenario)
+        if rig.marks is None:
+            rig.operator.start_marking(scenario)
+    summary = _run_stack(scenario, args + link_args, rig.clock, phases)
+    if rig.operator is not None:
+        rig.operator.say(f"{scenario.name}: {summary.get('stop_reason', 'stopped')}; the robot stands")
+    return summary
+
+
+def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Path | None, data: Path | None,
+                  phases: dict[str, float]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Start the emulator, run the stack against it; (summary, truth)."""
+    emulator = None
+    try:
+        emulator, link_args = _start_emulator(scenario, run_dir, model, data, phases)
+        summary = _run_stack(scenario, args + link_args, scenario.mode, phases)
+    finally:
+        if emulator is not None:
+            cpu = emulator.cpu_s()
+            if cpu is not None:
+                phases["emulator_cpu_s"] = cpu
+            emulator.stop()
+    return summary, read_truth(emulator.truth)
+
+
+def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
+               rig: Rig | None, phases: dict[str, float]) -> tuple[Evaluation, Path, Path, str]:
+    """Evaluate the run; (evaluation, merged capture, gait diagram, where the boundaries came from)."""
+    from amos.capture import read_capture
 
     t = time.perf_counter()
     stack_mcap = run_dir / "stack.mcap"
     if not stack_mcap.is_file():
         raise RunnerError(f"the stack wrote no capture at {stack_mcap}")
     stack_capture = read_capture(stack_mcap)
-    evaluation = evaluate(scenario, observation_from(stack_capture, truth, summary))
+    obs = observation_from(stack_capture, truth, summary)
+    marks = rig.marks_for(scenario, stack_capture) if rig is not None else None
+    records: list[dict[str, Any]] = []
+    if marks is not None:
+        steps = mark_steps(marks, step_times_s(stack_capture))
+        obs = dataclasses.replace(obs, marks=steps)
+        records = mark_records(scenario, marks, steps)
+    evaluation = evaluate(scenario, obs)
     capture = merge_capture(stack_capture, run_dir / "capture.mcap", truth, checks_record(evaluation),
                             {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower(),
                              # the scenario's text, so that `amos-hil replay` can check the capture alone
-                             "scenario_toml": scenario.path.read_text(encoding="utf-8") if scenario.path else ""})
+                             "scenario_toml": scenario.path.read_text(encoding="utf-8") if scenario.path else ""},
+                            marks=records)
     stack_mcap.unlink()
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
-    return evaluation, capture, diagram
+    source = "truth" if truth else (f"marks ({marks[0].source})" if marks else "none")
+    return evaluation, capture, diagram, source
 
 
 def run_scenario(
@@ -152,43 +246,56 @@ def run_scenario(
     model: Path | None = None,
     camera: str | None = None,
     data: Path | None = None,
+    clock: str = "realtime",
+    marks: Path | None = None,
+    operator: Operator | None = None,
 ) -> BenchResult:
     """Run one scenario end to end (see the module docstring) and evaluate it.
 
     data: the terrain image folder for ``images = "auto"`` (default: see terrain_data).
+    With port: camera, model, clock, marks and operator as in Rig; a scenario
+    that needs the emulator raises ScenarioSkipped.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
+    rig = Rig(port, camera, model, clock, marks, operator) if port is not None else None
+    if rig is not None and scenario.needs_emulator:
+        raise ScenarioSkipped(scenario.name, scenario.requires_reason)
+    if rig is None and marks is not None:
+        raise RunnerError("--marks is for --port runs: on the emulator the bench knows where the body is")
+    if rig is not None and rig.clock == "lockstep" and operator is not None and marks is None:
+        raise RunnerError("Enter presses are wall-clock times: with --clock lockstep give --marks FILE")
     t0 = time.perf_counter()
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)
-    args = stack_args(scenario, run_dir / "stack.mcap")
-    emulator = None
-    try:
-        if port is None:
-            emulator, link_args = _start_emulator(scenario, run_dir, model, data, phases)
-        else:
-            link_args = _robot_args(port, camera, model, data)
-        summary = _run_stack(scenario, args + link_args, phases)
-    finally:
-        if emulator is not None:
-            cpu = emulator.cpu_s()
-            if cpu is not None:
-                phases["emulator_cpu_s"] = cpu
-            emulator.stop()
-    truth = read_truth(emulator.truth) if emulator is not None else []
-    evaluation, capture, diagram = _check_run(scenario, run_dir, summary, truth, phases)
+    args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock)
+    if rig is None:
+        summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases)
+    else:
+        summary, truth = _rig_run(scenario, rig, args, phases), []
+    evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases)
     return BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
-                       {k: round(v, 3) for k, v in phases.items()})
+                       {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot")
+    p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", type=Path, metavar="SCENARIO", help="scenario TOML (hil/scenarios/*.toml)")
-    p.add_argument("--port", help="real robot's serial port; default: start the emulator")
-    p.add_argument("--camera", help="with --port: the robot's camera source for the stack")
+    p.add_argument("--port", help="the robot's serial port (or a hand-started emulator's link); "
+                                  "default: start the emulator")
+    p.add_argument("--camera", help="with --port: the robot's camera source for the stack (needs --model)")
     p.add_argument("--model", type=Path,
-                   help="terrain model (default models/bench-<image source>.npz, trained if missing)")
+                   help="terrain model; with --port required with --camera; without: default "
+                        "models/bench-<image source>.npz, trained if missing")
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                   help="with --port: the stack's clock (lockstep: against an emulator started with "
+                        "--mode lockstep; marks are then simulated seconds); default realtime")
+    p.add_argument("--marks", type=Path, metavar="FILE",
+                   help="with --port: boundary crossing times, one per line in seconds from the run's start")
+    p.add_argument("--operator", action=argparse.BooleanOptionalAction, default=None,
+                   help="with --port: prompt the operator (place the robot; Enter at each boundary without "
+                        "--marks); default: when stdin is a terminal")
     p.add_argument("--data", type=Path,
                    help=f"terrain image folder <class>/<image> (default ${DATA_ENV}, else ../shared/data/terrain; "
                         "missing: generated textures)")
@@ -198,13 +305,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    result = run_scenario(args.scenario, port=args.port, runs_dir=args.runs, model=args.model, camera=args.camera,
-                          data=args.data)
-    if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
-    else:
-        print(format_table(result))
-    if not result.passed:
-        for c in result.evaluation.failures:
-            print(f"amos-hil: {result.scenario.name} failed: {c.name}: {c.detail}", file=sys.stderr)
+    interactive = args.operator if args.operator is not None else sys.stdin.isatty()
+    operator = Operator(sys.stdin, sys.stderr) if args.port is not None and interactive else None
+    try:
+        result = run_scenario(args.scenario, port=args.port, runs_dir=args.runs, model=args.model,
+                              camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
+                              operator=operator)
+    except ScenarioSkipped as exc:
+        if args.json:
+            print(json.dumps({"scenario": exc.scenario, "skipped": exc.reason}, indent=2))
+        print(f"amos-hil: {exc}", file=sys.stderr)
+        return EXIT_SKIPPED
+    print(json.dumps(result.to_dict(), indent=2) if args.json else format_table(result))
+    if result.interrupted:
+        print(f"amos-hil: {result.scenario.name} interrupted: the robot stopped and stands", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    for c in result.evaluation.failures:
+        print(f"amos-hil: {result.scenario.name} failed: {c.name}: {c.detail}", file=sys.stderr)
     return 0 if result.passed else 1

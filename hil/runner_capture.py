@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
+
+from hil.runner_marks import MARK_SCHEMA, MARKS_TOPIC
 
 _TOPIC_TRUTH = "/emulator/truth"
 _TOPIC_ASSERT = "/hil/assertions"
@@ -78,8 +80,8 @@ def truth_offset_ns(stack_capture: Any, truth: list[dict[str, Any]]) -> int:
 
 
 def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], checks: dict[str, Any],
-                  metadata: dict[str, str]) -> Path:
-    """Write the stack's messages, the truth and the checks into one MCAP file."""
+                  metadata: dict[str, str], marks: Sequence[dict[str, Any]] = ()) -> Path:
+    """Write the stack's messages, the truth, the boundary marks and the checks into one MCAP file."""
     from amos.capture import Recorder
 
     meta = {}
@@ -101,6 +103,10 @@ def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], ch
         items = [(m.log_time_ns, m.topic, m.message) for m in stack_capture.messages]
         offset = truth_offset_ns(stack_capture, truth)
         items += [(int(round(float(t["t_s"]) * 1e9)) + offset, _TOPIC_TRUTH, t) for t in truth]
+        if marks:
+            rec.register(MARKS_TOPIC, MARK_SCHEMA["title"], MARK_SCHEMA)
+            step_ns = {int(m.message["step"]): m.log_time_ns for m in stack_capture.topic("/control/neurons")}
+            items += [(step_ns.get(int(m["step"]), last_ns), MARKS_TOPIC, m) for m in marks]
         for t_ns, topic, message in sorted(items, key=lambda item: item[0]):
             rec.write(topic, message, t_ns)
         rec.write(_TOPIC_ASSERT, checks, last_ns)

@@ -144,3 +144,34 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
     log.warning("trained %s in %.0f s", model, time.perf_counter() - t0)
     return model
 
+
+
+#: The one command that makes a model for the rig (the bench's parameters, trained on every image).
+TRAIN_HINT = ("train one with `amos vision train --all DIR --out MODEL` (DIR: <class>/<image> folders, "
+              "e.g. from `amos-hil harvest CAPTURE... --out DIR`) and give --model MODEL")
+
+
+def check_model(model: Path | None, scenario: Scenario) -> None:
+    """Refuse a model the run cannot use, before it starts: missing, classes the scenario's gait
+    table has no group for, or lacking classes the scenario's course uses (each named)."""
+    from amos.gait import GaitTableError, load_gait_table
+    from amos.vision import VisionError
+    from amos.vision.groups import terrain_group
+    from amos.vision.modelfile import read_model
+
+    if model is None:
+        raise RunnerError(f"--camera needs a terrain model: {TRAIN_HINT}")
+    try:
+        meta, _ = read_model(model)
+        table = load_gait_table(scenario.gait_table_path())
+    except (VisionError, GaitTableError) as exc:
+        raise RunnerError(f"cannot use terrain model {model}: {exc}") from None
+    classes = [str(c) for c in meta.get("classes", ())]
+    unknown = sorted(c for c in classes if table.c_for(terrain_group(c)) is None)
+    if unknown:
+        raise RunnerError(f"terrain model {model}: the gait table {table.source} has no group for class(es) "
+                          f"{', '.join(unknown)}: retrain without them or add their group to the table")
+    missing = sorted({s.terrain for s in scenario.segments} - set(classes))
+    if missing:
+        raise RunnerError(f"terrain model {model} lacks class(es) {', '.join(missing)} that {scenario.name}'s "
+                          f"course uses (it knows {', '.join(classes) or 'none'}): {TRAIN_HINT}")

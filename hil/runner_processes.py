@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -32,6 +33,8 @@ RT_PRIORITY = 50
 EMULATOR_RT_PRIORITY = 40
 #: Seconds to wait for the emulator's "ready" line.
 EMULATOR_START_S = 30.0
+#: Seconds the stack gets to stop, stand and close its capture after Ctrl-C.
+STACK_STOP_S = 30.0
 
 
 class RunnerError(HilError):
@@ -128,16 +131,31 @@ def _fifo(priority: int):
 
 
 def run_stack_process(args: Sequence[str], timeout: float) -> dict[str, Any]:
-    """Run `python -m amos run ... --json` and return its summary."""
+    """Run `python -m amos run ... --json` and return its summary.
+
+    Ctrl-C while it runs reaches the stack as SIGINT (from the terminal, or
+    passed on here): it stops cleanly, sends the standing posture and ends
+    with exit 130, whose summary is returned like any other ("interrupted").
+    """
     cmd = [sys.executable, "-m", "amos", "run", *map(str, args), "--json"]
     log.info("stack: %s", " ".join(cmd))
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            stdout, stderr = proc.communicate(timeout=max(deadline - time.monotonic(), 0.0))
+            break
+        except KeyboardInterrupt:
+            log.warning("interrupted: the stack stops and stands")
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+            deadline = max(deadline, time.monotonic() + STACK_STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            raise RunnerError(f"the stack did not finish within {timeout:.0f} s") from None
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        raise RunnerError(f"the stack did not finish within {timeout:.0f} s") from None
-    try:
-        return json.loads(proc.stdout)
+        return json.loads(stdout)
     except json.JSONDecodeError:
-        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        tail = (stderr.strip().splitlines() or ["(no output)"])[-1]
         raise RunnerError(f"the stack failed (exit {proc.returncode}): {tail}") from None
-

@@ -24,22 +24,36 @@ class BenchResult:
     #: Wall seconds of the run's phases (model_s, emulator_start_s, stack_process_s, stack_run_s,
     #: check_s) and CPU seconds of the stack (with its classifier process) and the emulator.
     phases: dict[str, float] = field(default_factory=dict)
+    #: Where the segment boundaries came from: "truth", "marks (file)", "marks (operator)" or "none".
+    boundaries: str = "truth"
 
     @property
     def passed(self) -> bool:
         return self.evaluation.passed
+
+    @property
+    def interrupted(self) -> bool:
+        """Stopped by Ctrl-C when the scenario did not expect it: neither a pass nor a fail."""
+        return self.evaluation.outcome == "interrupted" and self.scenario.expect.exit != "interrupted"
+
+    @property
+    def verdict(self) -> str:
+        return "INTERRUPTED" if self.interrupted else ("PASSED" if self.passed else "FAILED")
 
     def to_dict(self) -> dict[str, Any]:
         ev = self.evaluation
         return {
             "scenario": self.scenario.name,
             "passed": ev.passed,
+            "interrupted": self.interrupted,
             "outcome": ev.outcome,
+            "boundaries": self.boundaries,
             "segments": [s.to_dict() for s in ev.segments],
             "transitions": [t.to_dict() for t in ev.transitions],
             "loop": ev.loop,
             "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in ev.checks],
             "failures": [f"{c.name}: {c.detail}" for c in ev.failures],
+            "not_checked": [f"{c.name}: {c.detail}" for c in ev.not_checked],
             "analysis": ev.analysis.to_dict(),
             "capture": str(self.capture),
             "gait_diagram": str(self.diagram),
@@ -51,11 +65,14 @@ class BenchResult:
         }
 
 
+_MARK = {True: "ok  ", False: "FAIL", None: "--  "}
+
+
 def format_table(result: BenchResult) -> str:
     """The human-readable report of a run."""
     ev = result.evaluation
-    lines = [f"{result.scenario.name}: {'PASSED' if ev.passed else 'FAILED'} "
-             f"(outcome {ev.outcome}, {result.summary.get('steps')} steps, {result.wall_s:.1f} s)", ""]
+    lines = [f"{result.scenario.name}: {result.verdict} (outcome {ev.outcome}, {result.summary.get('steps')} steps, "
+             f"{result.wall_s:.1f} s, boundaries from {result.boundaries})", ""]
     lines.append(f"{'segment':<10} {'expected':<9} {'observed':<11} {'duty':>5} {'J/m':>8} {'from s':>7} {'to s':>7}")
     for s in ev.segments:
         def f(v: Any, fmt: str) -> str:
@@ -74,7 +91,7 @@ def format_table(result: BenchResult) -> str:
         lines += ["", f"loop period {ev.loop['period_ms']:.2f} ms, jitter p99 {ev.loop['jitter_p99_ms']:.2f} ms"]
         lines += [f"  warning: {w}" for w in result.summary.get("warnings", ()) if "real-time priority" in w]
     lines += ["", "checks:"]
-    lines += [f"  {'ok  ' if c.passed else 'FAIL'} {c.name}: {c.detail}" for c in ev.checks]
+    lines += [f"  {_MARK[c.passed]} {c.name}: {c.detail}" for c in ev.checks]
     lines += ["", f"capture       {result.capture}", f"gait diagram  {result.diagram}"]
     return "\n".join(lines)
 
@@ -83,6 +100,7 @@ def checks_record(evaluation: Evaluation) -> dict[str, Any]:
     """The /hil/assertions message of a run: verdict, checks, segments and transitions."""
     return {
         "passed": evaluation.passed,
+        "not_checked": len(evaluation.not_checked),
         "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in evaluation.checks],
         "segments": [s.to_dict() for s in evaluation.segments],
         "transitions": [t.to_dict() for t in evaluation.transitions],

@@ -10,6 +10,8 @@ A scenario is TOML::
     frame_every = 4                  # classify every K-th control step
     gaits = "default"                # the packaged gait table, or a TOML path (relative to this file)
     start_c = 0.19                   # optional: c before the first classification
+    requires = "emulator"            # optional: the scenario cannot run on the real robot
+    requires_reason = "injects dropped replies"  # why (shown when it is skipped on a port)
 
     [camera]
     images = "auto"                  # "auto" (../shared/data/terrain, else generated
@@ -36,6 +38,11 @@ A scenario is TOML::
     link_failures = [1, 50]          # optional: bounds on the stack's failed exchanges
     stuck_legs = ["R1"]              # optional: exactly these legs stop stepping after a fault
 
+A scenario with ``[faults]`` or a truth-only expectation (``min_distance_m``,
+``stuck_legs``) requires the emulator whether it says so or not; on a real
+port it is skipped with its reason (``requires_reason``, else the keys that
+need the emulator), never run to a verdict it cannot reach.
+
 ``load_scenario(path)`` validates everything and raises ``ScenarioError``
 naming the offending key.
 """
@@ -61,8 +68,10 @@ EXITS = ("ok", "link-lost", "link-failures", "interrupted", "error")
 _FAULT_KEYS = {"corrupt_rate", "drop_rate", "late_rate", "late_ms", "stuck_servo", "disconnect_at"}
 _TOP_KEYS = {
     "name", "description", "duration_s", "mode", "seed", "frame_every", "gaits", "start_c",
-    "camera", "segment", "faults", "expect",
+    "camera", "segment", "faults", "expect", "requires", "requires_reason",
 }
+#: What a scenario may require: "emulator" (fault injection, ground truth).
+REQUIRES = ("emulator",)
 _SEGMENT_KEYS = {"terrain", "length_m", "gait", "energy_J_per_m"}
 _CAMERA_KEYS = {"images", "image_range"}
 _EXPECT_KEYS = {
@@ -130,6 +139,13 @@ class Scenario:
     faults: Mapping[str, Any] = field(default_factory=dict)
     expect: Expect = field(default_factory=Expect)
     path: Path | None = None
+    #: "emulator" when the scenario cannot run on the real robot; requires_reason says why.
+    requires: str | None = None
+    requires_reason: str = ""
+
+    @property
+    def needs_emulator(self) -> bool:
+        return self.requires == "emulator"
 
     @property
     def length_m(self) -> float:
@@ -307,6 +323,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", path: Pa
     if mode == "lockstep" and (expect.loop_period_ms or expect.loop_jitter_p99_ms is not None):
         raise r.fail("expect.loop_period_ms", "loop timing can only be checked with mode = \"realtime\"")
     name = t.get("name", path.stem if path else "scenario")
+    requires, reason = _requires(r, t, expect)
     return Scenario(
         name=r.string(name, "name"),
         description=str(t.get("description", "")),
@@ -321,7 +338,23 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", path: Pa
         faults=_faults(r, t["faults"]) if "faults" in t else {},
         expect=expect,
         path=path,
+        requires=requires,
+        requires_reason=reason,
     )
+
+
+def _requires(r: _Reader, t: dict[str, Any], expect: Expect) -> tuple[str | None, str]:
+    """(requires, reason): explicit, or "emulator" for a scenario that injects faults or checks the truth."""
+    requires = r.string(t["requires"], "requires", REQUIRES) if "requires" in t else None
+    reason = r.string(t["requires_reason"], "requires_reason") if "requires_reason" in t else ""
+    needs = [k for k, present in (("[faults]", "faults" in t),
+                                  ("expect.min_distance_m", expect.min_distance_m is not None),
+                                  ("expect.stuck_legs", expect.stuck_legs is not None)) if present]
+    if needs:
+        requires = "emulator"
+    if requires is not None and not reason:
+        reason = f"needs the emulator: {', '.join(needs)}" if needs else "needs the emulator"
+    return requires, reason
 
 
 def load_scenario(path: str | Path) -> Scenario:
