@@ -1,4 +1,4 @@
-"""The `amos-hil` command line: run scenarios, calibrate gait tables, triage and replay captures.
+"""The `amos-hil` command line: run scenarios, calibrate gait tables, triage, replay and harvest captures.
 
 Each module in COMMAND_MODULES exposes ``register(subparsers)`` and sets ``func``.
 """
@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "hil.calibrate",
     "hil.triage",
     "hil.replay",
+    "hil.harvest",
 )
 
 

@@ -5,6 +5,14 @@ Without the option the bench tests spawn the emulator on a pty. The
 whichever it is and remembers the run; when the test fails, its capture is
 kept and its path printed in the report (``pytest_runtest_makereport``).
 Passing runs under pytest's temporary folder are removed with it.
+
+On a port: ``--hil-camera`` with ``--hil-model`` (checked against each
+scenario before it runs), ``--hil-clock`` (lockstep against a hand-started
+emulator), ``--hil-marks DIR`` (``DIR/<scenario>.txt``, see
+hil.runner_marks; without it the operator is prompted on the terminal,
+/dev/tty, where there is one). A scenario that needs the emulator is skipped
+with its reason; Ctrl-C stops the robot (it stands) and ends the session as
+interrupted, not as a failure.
 """
 
 from __future__ import annotations
@@ -30,6 +38,22 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         help="with --hil-port: the robot's camera source for the stack (e.g. 0 or /dev/video0)",
     )
     group.addoption(
+        "--hil-model",
+        default=None,
+        help="with --hil-camera: the terrain model for the stack (amos vision train --all DIR --out MODEL)",
+    )
+    group.addoption(
+        "--hil-clock",
+        default="realtime",
+        choices=("realtime", "lockstep"),
+        help="with --hil-port: the stack's clock (lockstep: against an emulator started with --mode lockstep)",
+    )
+    group.addoption(
+        "--hil-marks",
+        default=None,
+        help="with --hil-port: folder of boundary marks files <scenario>.txt (default: prompt the operator)",
+    )
+    group.addoption(
         "--hil-runs",
         default=None,
         help="keep every bench run's folder here (default: pytest's tmp path; failures are reported)",
@@ -51,22 +75,54 @@ def hil_port(request: pytest.FixtureRequest) -> str | None:
     return request.config.getoption("--hil-port")
 
 
+def _operator(config: pytest.Config) -> Any:
+    """The operator at the terminal (/dev/tty; pytest holds stdin), or None where there is none."""
+    from hil.runner_marks import Operator
+
+    try:
+        tty = open("/dev/tty", "r+", encoding="utf-8")  # noqa: SIM115 - lives as long as the session
+    except OSError:
+        return None
+    config.add_cleanup(tty.close)
+    return Operator(tty, tty)
+
+
 @pytest.fixture
 def hil_run(request: pytest.FixtureRequest, hil_port: str | None, tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Any]:
-    """``hil_run(scenario, **kwargs) -> BenchResult``: run a scenario on the emulator or robot."""
-    from hil.runner import run_scenario
+    """``hil_run(scenario, **kwargs) -> BenchResult``: run a scenario on the emulator or robot.
 
-    runs_opt = request.config.getoption("--hil-runs")
+    On a port, a scenario that needs the emulator skips the test with its reason.
+    """
+    from hil.runner import ScenarioSkipped, run_scenario
+    from hil.scenario import Scenario, load_scenario
+
+    config = request.config
+    runs_opt = config.getoption("--hil-runs")
     runs_dir = Path(runs_opt) if runs_opt else tmp_path_factory.mktemp("hil-runs")
-    camera = request.config.getoption("--hil-camera")
+    marks_dir = config.getoption("--hil-marks")
+    model = config.getoption("--hil-model")
     request.node.stash[_RUNS_KEY] = []
 
     def run(scenario: Any, **kwargs: Any) -> Any:
+        if not isinstance(scenario, Scenario):
+            scenario = load_scenario(scenario)
         kwargs.setdefault("port", hil_port)
         kwargs.setdefault("runs_dir", runs_dir)
-        kwargs.setdefault("camera", camera)
-        result = run_scenario(scenario, **kwargs)
+        if kwargs["port"] is not None:
+            kwargs.setdefault("camera", config.getoption("--hil-camera"))
+            kwargs.setdefault("model", Path(model) if model else None)
+            kwargs.setdefault("clock", config.getoption("--hil-clock"))
+            if marks_dir:
+                kwargs.setdefault("marks", Path(marks_dir) / f"{scenario.name}.txt")
+            else:
+                kwargs.setdefault("operator", _operator(config))
+        try:
+            result = run_scenario(scenario, **kwargs)
+        except ScenarioSkipped as exc:
+            pytest.skip(str(exc))
         request.node.stash[_RUNS_KEY].append(result)
+        if result.interrupted:
+            raise KeyboardInterrupt(f"{scenario.name} interrupted: the robot stopped and stands")
         return result
 
     return run

@@ -180,7 +180,6 @@ def _rig_run(scenario: Scenario, rig: Rig, args: list[str], phases: dict[str, fl
     """Drive the stack against the rig's port: check the model, prompt the operator, run."""
     link_args = ["--port", rig.port]
     if rig.camera is not None:
-        check_model(rig.model, scenario)
         link_args += ["--camera", rig.camera, "--model", str(rig.model)]
     if rig.operator is not None:
         rig.operator.place(scenario)
@@ -265,6 +264,8 @@ def run_scenario(
         raise RunnerError("--marks is for --port runs: on the emulator the bench knows where the body is")
     if rig is not None and rig.clock == "lockstep" and operator is not None and marks is None:
         raise RunnerError("Enter presses are wall-clock times: with --clock lockstep give --marks FILE")
+    if rig is not None and rig.camera is not None:
+        check_model(rig.model, scenario)  # before anything starts
     t0 = time.perf_counter()
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)

@@ -1,0 +1,127 @@
+"""Rehearsal of the bench rig: an emulator started by hand as the robot, `amos-hil run --port`, marks.
+
+The test plays the operator: it starts `amos-emulator` as its own process the
+way an operator starts the robot (the runner gets its link and camera, no
+truth file), and marks each boundary from that emulator's own truth log as
+the body crosses it (a marks file written during the run, as a light barrier
+would). The verdicts and gaits must be those of the emulator path; marks one
+segment late must fail, naming the segment.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from hil.runner_model import default_model, ensure_model, image_source
+from hil.runner_processes import CAMERA_SIZE, EMULATOR_START_S
+from hil.scenario import Scenario, load_scenario
+
+pytestmark = pytest.mark.hil
+SCENARIOS = Path(__file__).resolve().parents[1] / "hil" / "scenarios"
+
+
+class HandStartedEmulator:
+    """`amos-emulator` started as an operator starts the robot: lockstep, its course, its camera."""
+
+    def __init__(self, scenario: Scenario, work: Path, images: Path) -> None:
+        work.mkdir(parents=True, exist_ok=True)
+        course = work / "course.toml"
+        course.write_text(scenario.course_toml(), encoding="utf-8")
+        self.truth = work / "truth.jsonl"
+        cmd = [sys.executable, "-m", "emulator", "--link", str(work / "tty"), "--mode", "lockstep",
+               "--no-wire-time", "--course", str(course), "--truth", str(self.truth), "--seed", str(scenario.seed),
+               "--camera-port", "0", "--images", str(images), "--camera-size", CAMERA_SIZE,
+               "--image-range", scenario.camera.image_range or "0:1"]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        self.info: dict[str, str] = {}
+        deadline = time.monotonic() + EMULATOR_START_S
+        while time.monotonic() < deadline:
+            key, _, value = self.proc.stdout.readline().strip().partition(" ")
+            if key in ("ready", ""):
+                break
+            self.info[key] = value
+        assert key == "ready", f"the emulator did not start: {self.info}"
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(timeout=10)
+
+
+class TruthOperator(threading.Thread):
+    """Writes a mark (the truth's t_s) each time the body crosses a boundary, `late` boundaries late."""
+
+    def __init__(self, truth: Path, boundaries_m: list[float], marks: Path, late: int = 0) -> None:
+        super().__init__(daemon=True)
+        self.truth, self.marks, self.late = truth, marks, late
+        self.targets = [*boundaries_m[late:], *[float("inf")] * late][: len(boundaries_m)]
+        self.stop = threading.Event()
+        marks.write_text("", encoding="utf-8")
+
+    def run(self) -> None:
+        done, offset, pending = 0, 0, ""
+        while not self.stop.is_set() and done < len(self.targets):
+            if self.truth.is_file():
+                with self.truth.open(encoding="utf-8") as f:
+                    f.seek(offset)
+                    pending += f.read()
+                    offset = f.tell()
+            *lines, pending = pending.split("\n")
+            for line in lines:
+                row = json.loads(line)
+                while done < len(self.targets) and row["x_m"] >= self.targets[done]:
+                    with self.marks.open("a", encoding="utf-8") as m:
+                        m.write(f"{row['t_s']}  # body at {row['x_m']:.3f} m\n")
+                    done += 1
+            time.sleep(0.05)
+
+
+def rehearse(name: str, work: Path, late: int = 0) -> dict:
+    """Run a packaged scenario through `amos-hil run --port` against a hand-started emulator."""
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    images = image_source(scenario)
+    model = ensure_model(default_model(images), images, scenario.camera.image_range)
+    emulator = HandStartedEmulator(scenario, work / "robot", images)
+    marks = work / "marks.txt"
+    operator = TruthOperator(emulator.truth, scenario.boundaries_m(), marks, late)
+    operator.start()
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "run", str(SCENARIOS / f"{name}.toml"), "--port", emulator.info["link"],
+             "--camera", emulator.info["snapshot"], "--model", str(model), "--marks", str(marks),
+             "--clock", "lockstep", "--no-operator", "--runs", str(work / "runs"), "--json"],
+            capture_output=True, text=True, timeout=scenario.duration_s * 10 + 300, stdin=subprocess.DEVNULL)
+    finally:
+        operator.stop.set()
+        emulator.stop()
+    assert proc.returncode in (0, 1), proc.stderr
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.parametrize("name", ["fig12a", "fig12b"])
+def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
+    emulator_path = hil_run(SCENARIOS / f"{name}.toml", port=None)
+    rig = rehearse(name, tmp_path)
+    assert rig["boundaries"] == "marks (file)"
+    assert rig["passed"] == emulator_path.passed, rig["failures"]
+    assert rig["passed"], rig["failures"]
+    assert [s["observed_gait"] for s in rig["segments"]] == [s.observed_gait for s in emulator_path.evaluation.segments]
+    for ours, theirs in zip(rig["segments"][:-1], emulator_path.evaluation.segments[:-1]):
+        assert ours["energy_J_per_m"] == pytest.approx(theirs.energy_J_per_m, rel=0.10)
+    from amos.capture import read_capture
+
+    marks = read_capture(rig["capture"]).topic("/hil/marks")
+    assert [m.message["terrain"] for m in marks] == [s.terrain for s in load_scenario(
+        SCENARIOS / f"{name}.toml").segments[1:]]
+
+
+def test_marks_one_segment_late_fail_naming_the_segment(tmp_path: Path) -> None:
+    rig = rehearse("fig12a", tmp_path, late=1)
+    assert not rig["passed"]
+    assert any(f.startswith("segment 1 gravel") for f in rig["failures"]), rig["failures"]
