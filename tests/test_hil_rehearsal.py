@@ -125,3 +125,75 @@ def test_marks_one_segment_late_fail_naming_the_segment(tmp_path: Path) -> None:
     rig = rehearse("fig12a", tmp_path, late=1)
     assert not rig["passed"]
     assert any(f.startswith("segment 1 gravel") for f in rig["failures"]), rig["failures"]
+
+
+OPERATOR_SCENARIO = """
+name = "operator-flow"
+duration_s = 60.0
+[camera]
+images = "none"
+[[segment]]
+terrain = "floor"
+length_m = 0.2
+gait = "tripod"
+[[segment]]
+terrain = "grass"
+length_m = 10.0
+gait = "tripod"
+"""
+
+
+def _wait_for_body(truth: Path, x_m: float, runner: subprocess.Popen) -> None:
+    """Watch the robot (the emulator's truth) until its body reaches x_m, as the operator would."""
+    while runner.poll() is None:
+        lines = truth.read_text(encoding="utf-8").splitlines() if truth.is_file() else []
+        if any(json.loads(line)["x_m"] >= x_m for line in lines[-30:-1]):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"the runner ended before the body reached {x_m} m: {runner.stderr.read()}")
+
+
+def test_operator_flow_place_mark_and_ctrl_c_is_interrupted_not_failed(tmp_path: Path) -> None:
+    """Real time against a hand-started emulator: the operator places the robot, presses Enter at the
+    boundary, then Ctrl-C: the stack stops and stands, the run is reported interrupted (exit 130)."""
+    import signal
+
+    from amos.capture import read_capture
+
+    path = tmp_path / "operator-flow.toml"
+    path.write_text(OPERATOR_SCENARIO, encoding="utf-8")
+    scenario = load_scenario(path)
+    work = tmp_path / "robot"
+    work.mkdir()
+    (work / "course.toml").write_text(scenario.course_toml(), encoding="utf-8")
+    truth = work / "truth.jsonl"
+    emulator = subprocess.Popen([sys.executable, "-m", "emulator", "--link", str(work / "tty"), "--mode", "realtime",
+                                 "--course", str(work / "course.toml"), "--truth", str(truth)],
+                                stdout=subprocess.PIPE, text=True)
+    try:
+        while emulator.stdout.readline().strip() != "ready":
+            pass
+        runner = subprocess.Popen(
+            [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "run", str(path),
+             "--port", str(work / "tty"), "--operator", "--runs", str(tmp_path / "runs"), "--json"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        runner.stdin.write("\n")  # placed at the start
+        runner.stdin.flush()
+        _wait_for_body(truth, 0.2, runner)
+        runner.stdin.write("\n")  # the body crosses onto grass: Enter
+        runner.stdin.flush()
+        _wait_for_body(truth, 0.3, runner)
+        runner.send_signal(signal.SIGINT)  # Ctrl-C
+        out, err = runner.communicate(timeout=120)
+    finally:
+        emulator.terminate()
+        emulator.wait(timeout=10)
+    assert runner.returncode == 130, err
+    assert "place the robot at the start" in err and "crosses onto grass" in err
+    assert "interrupted" in err.splitlines()[-1]
+    result = json.loads(out)
+    assert result["interrupted"] and result["outcome"] == "interrupted" and result["boundaries"] == "marks (operator)"
+    capture = read_capture(result["capture"])
+    assert [(m.message["terrain"], m.message["source"]) for m in capture.topic("/hil/marks")] == [("grass", "operator")]
+    events = [m.message["message"] for m in capture.topic("/run/events")]
+    assert any("standing posture sent" in e for e in events), events
