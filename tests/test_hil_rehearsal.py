@@ -116,9 +116,27 @@ def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str,
         assert ours["energy_J_per_m"] == pytest.approx(theirs.energy_J_per_m, rel=0.10)
     from amos.capture import read_capture
 
-    marks = read_capture(rig["capture"]).topic("/hil/marks")
-    assert [m.message["terrain"] for m in marks] == [s.terrain for s in load_scenario(
-        SCENARIOS / f"{name}.toml").segments[1:]]
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    capture = read_capture(rig["capture"])
+    assert [m.message["terrain"] for m in capture.topic("/hil/marks")] == [s.terrain for s in scenario.segments[1:]]
+    _harvest_agrees_with_the_truth(capture, tmp_path / "robot" / "truth.jsonl", tmp_path / "harvest", scenario)
+
+
+def _harvest_agrees_with_the_truth(capture, truth: Path, out: Path, scenario: Scenario) -> None:
+    """Frames harvested by the marks carry the terrain the emulator's camera really showed."""
+    import numpy as np
+
+    from hil.harvest import harvest_capture
+
+    report = harvest_capture(capture.path, out)
+    assert set(report.written) == {s.terrain for s in scenario.segments} and report.near_boundary > 0
+    rows = [json.loads(line) for line in truth.read_text(encoding="utf-8").splitlines()]
+    t = np.array([r["t_s"] for r in rows])
+    frames = capture.topic("/camera/image")
+    for image in out.glob("*/*.jpg"):
+        k = int(image.stem.rsplit("-", 1)[1])
+        row = rows[int(np.argmin(np.abs(t - frames[k].log_time_ns / 1e9)))]
+        assert row["camera_terrain"] == image.parent.name, (image, row["x_m"])
 
 
 def test_marks_one_segment_late_fail_naming_the_segment(tmp_path: Path) -> None:
