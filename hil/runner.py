@@ -56,7 +56,8 @@ from hil.assertions import Evaluation, evaluate
 from hil.errors import HilError
 from hil.runner_capture import merge_capture, observation_from, read_truth
 from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
-from hil.runner_model import DATA_ENV, ROOT, check_model, default_model, ensure_model, image_source
+from hil.paths import DATA_ENV, DEFAULT_RUNS
+from hil.runner_model import check_model, default_model, ensure_model, image_source
 from hil.runner_processes import (
     EMULATOR_RT_PRIORITY,
     RT_PRIORITY,
@@ -69,7 +70,6 @@ from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
 
-DEFAULT_RUNS = ROOT / "runs"
 #: `amos-hil run` exit codes besides 0 (passed) and 1 (failed, or an error: one line on stderr).
 EXIT_SKIPPED = 3
 EXIT_INTERRUPTED = 130

@@ -19,16 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from hil.paths import DATA_ENV, MODELS_DIR, SHARED_TERRAIN
 from hil.runner_processes import RunnerError, run_tool
 from hil.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED_TERRAIN = ROOT.parent / "shared" / "data" / "terrain"
-#: Environment variable naming the terrain image folder (<dir>/<class>/<image>).
-DATA_ENV = "AMOS_TERRAIN_DATA"
-MODELS_DIR = ROOT / "models"
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 #: Training images per class for the bench's model (the paper used 39).
 TRAIN_PER_CLASS = 40

@@ -12,17 +12,9 @@ from skimage import data as skdata
 
 from amos.cli import main
 from amos.vision.classifier import TerrainClassifier
-from amos.vision.experiment_plots import FIGURES
-from amos.vision.experiments import (
-    CSV_FILES,
-    QUICK_PLAN,
-    FeatureCache,
-    configurations,
-    fit_cached,
-    object_split,
-    read_csv,
-    uncache,
-)
+from amos.experiments.measure import FeatureCache, configurations, fit_cached, object_split, uncache
+from amos.experiments.plots import FIGURES
+from amos.experiments.results import CSV_FILES, QUICK_PLAN, read_csv
 from amos.vision.features import SiftFeatures
 from amos.vision.images import Blurred
 
@@ -75,6 +67,15 @@ def test_quick_run_writes_every_figure_csv_and_report(quick_run):
     for name in FIGURES:
         assert f"({name})" in report
     assert json.loads((out / "run.json").read_text())["plan"]["vocabulary_size"] == QUICK_PLAN.vocabulary_size
+
+
+def test_run_json_records_the_command_that_reproduces_the_run(quick_run, textures):
+    """The command comes from the parsed arguments (the test's argv is pytest's, not amos's)."""
+    out, _ = quick_run
+    command = json.loads((out / "run.json").read_text())["command"]
+    assert command == (f"amos vision experiments --terrain {textures} --objects {textures} --out {out} "
+                       "--quick --seed 0 --threads 1")
+    assert f"`{command}`" in (out / "report.md").read_text()
 
 
 def test_quick_run_numbers_are_sane(quick_run):
