@@ -16,6 +16,8 @@ EXIT_USAGE = 2
 #: `amos run` stopped on the link (timed out, kept replying corrupt bytes or went
 #: away) after sending the standing posture; the reason is on stderr and in the summary.
 EXIT_SAFETY_STOP = 3
+#: `amos-hil run` on a port: the scenario needs the emulator (fault injection, truth); the reason is on stderr.
+EXIT_SKIPPED = 4
 #: Interrupted by SIGINT (Ctrl-C): the run stopped cleanly, as for its duration.
 EXIT_INTERRUPTED = 130
 #: The reader of stdout went away (e.g. `| head`): output stopped quietly (128 + SIGPIPE, as a shell reports).
@@ -35,7 +37,8 @@ HIL_EXIT_CODES: dict[int, str] = {
     EXIT_OK: "success (run, replay: the scenario passed)",
     EXIT_ERROR: "error, explained in one line on stderr (run, replay: or the scenario failed)",
     EXIT_USAGE: EXIT_CODES[EXIT_USAGE],
-    EXIT_INTERRUPTED: EXIT_CODES[EXIT_INTERRUPTED],
+    EXIT_SKIPPED: "skipped (run on a port: the scenario needs the emulator; the reason is on stderr)",
+    EXIT_INTERRUPTED: EXIT_CODES[EXIT_INTERRUPTED] + " (run: the robot stopped and stands; not a failure)",
     EXIT_BROKEN_PIPE: EXIT_CODES[EXIT_BROKEN_PIPE],
 }
 

@@ -25,7 +25,7 @@ body crosses it; the stack sends the standing posture when it stops, so the
 robot stands between scenarios. Ctrl-C stops the stack cleanly (it stands)
 and the run is reported as interrupted, not failed.
 
-Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 3 skipped
+Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 4 skipped
 (the scenario needs the emulator); 130 interrupted (Ctrl-C).
 
 Lockstep runs switch the emulator's wire time off (``--no-wire-time``): the
@@ -52,6 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
 from hil.assertions import Evaluation, evaluate
 from hil.errors import HilError
 from hil.runner_capture import merge_capture, observation_from, read_truth
@@ -70,9 +71,6 @@ from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
 
-#: `amos-hil run` exit codes besides 0 (passed) and 1 (failed, or an error: one line on stderr).
-EXIT_SKIPPED = 3
-EXIT_INTERRUPTED = 130
 
 
 class ScenarioSkipped(HilError):

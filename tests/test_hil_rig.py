@@ -82,7 +82,7 @@ def test_fault_scenarios_are_skipped_on_a_port_with_their_reason(name: str, tmp_
     code = hil_main(["run", str(SCENARIOS / f"{name}.toml"), "--port", str(tmp_path / "tty"), "--json",
                      "--runs", str(tmp_path)])
     out = json.loads(capsys.readouterr().out)
-    assert code == 3 and out == {"scenario": name, "skipped": scenario.requires_reason}
+    assert code == 4 and out == {"scenario": name, "skipped": scenario.requires_reason}
     assert not list(tmp_path.iterdir())  # nothing ran
 
 
