@@ -133,9 +133,10 @@ def _harvest_agrees_with_the_truth(capture, truth: Path, out: Path, scenario: Sc
     rows = [json.loads(line) for line in truth.read_text(encoding="utf-8").splitlines()]
     t = np.array([r["t_s"] for r in rows])
     frames = capture.topic("/camera/image")
+    t0_ns = min(m.log_time_ns for m in capture.topic("/control/neurons"))  # step 0: truth time 0
     for image in out.glob("*/*.jpg"):
         k = int(image.stem.rsplit("-", 1)[1])
-        row = rows[int(np.argmin(np.abs(t - frames[k].log_time_ns / 1e9)))]
+        row = rows[int(np.argmin(np.abs(t - (frames[k].log_time_ns - t0_ns) / 1e9)))]
         assert row["camera_terrain"] == image.parent.name, (image, row["x_m"])
 
 
