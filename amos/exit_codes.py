@@ -24,6 +24,8 @@ EXIT_CAPTURE_FAILED = 4
 EXIT_SIGNAL_BASE = 128
 #: Interrupted by SIGINT (Ctrl-C).
 EXIT_INTERRUPTED = EXIT_SIGNAL_BASE + 2
+#: `amos-hil run` on a port: the scenario needs the emulator (fault injection, truth); the reason is on stderr.
+EXIT_SKIPPED = 5
 #: The reader of stdout went away (e.g. `| head`): output stopped quietly (128 + SIGPIPE, as a shell reports).
 EXIT_BROKEN_PIPE = 141
 
@@ -45,7 +47,8 @@ HIL_EXIT_CODES: dict[int, str] = {
     EXIT_OK: "success (run, replay: the scenario passed)",
     EXIT_ERROR: "error, explained in one line on stderr (run, replay: or the scenario failed)",
     EXIT_USAGE: EXIT_CODES[EXIT_USAGE],
-    EXIT_INTERRUPTED: EXIT_CODES[EXIT_INTERRUPTED],
+    EXIT_SKIPPED: "skipped (run on a port: the scenario needs the emulator; the reason is on stderr)",
+    EXIT_INTERRUPTED: EXIT_CODES[EXIT_INTERRUPTED] + " (run: the robot stopped and stands; not a failure)",
     EXIT_BROKEN_PIPE: EXIT_CODES[EXIT_BROKEN_PIPE],
 }
 

@@ -1,4 +1,4 @@
-"""The `amos-hil` command line: run scenarios, calibrate gait tables, triage and replay captures.
+"""The `amos-hil` command line: run scenarios, calibrate gait tables, triage, replay and harvest captures.
 
 Each module in the program's command modules exposes ``register(subparsers)``
 and sets ``func``; amos.cli_entry does the rest (``-v``, exit codes, errors of
@@ -17,7 +17,7 @@ from emulator.errors import EmulatorError
 PROGRAM = Program(
     prog="amos-hil",
     description=__doc__.splitlines()[0],
-    command_modules=("hil.runner", "hil.calibrate", "hil.triage", "hil.replay"),
+    command_modules=("hil.runner", "hil.calibrate", "hil.triage", "hil.replay", "hil.harvest"),
     errors=(AmosError, EmulatorError),
     exit_codes=HIL_EXIT_CODES,
 )

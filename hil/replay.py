@@ -14,6 +14,7 @@ the capture's ``amos.capture.run_record`` (stack topics, /emulator/truth,
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -69,12 +70,15 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
 
     from hil.assertions import evaluate
     from hil.runner import BenchResult, observation_from
+    from hil.runner_marks import marks_of
 
     t0 = time.perf_counter()
     capture = open_capture(path)
     sc = scenario_of(capture, scenario)
     run = run_record(capture)
     obs, summary = observation_from(run), dict(run.summary or {})
+    if obs.x_m is None:  # a rig run: the boundaries are its marks (/hil/marks)
+        obs = dataclasses.replace(obs, marks=marks_of(capture))
     if len(obs.foot) == 0:
         raise TriageError(f"{capture.path}: no control steps recorded, nothing to check")
     evaluation = evaluate(sc, obs)
