@@ -47,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="realtime: run the loop thread SCHED_FIFO at priority N (needs privilege; 0 = off)")
     p.add_argument("--scenario", default="adhoc", help="scenario name stored in the capture")
+    p.add_argument("--live", metavar="[HOST:]PORT",
+                   help="serve the run's topics to Foxglove over WebSocket (host default 127.0.0.1; "
+                        "give 0.0.0.0:PORT to serve other machines)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     p.set_defaults(func=_run)
 
@@ -73,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
         classifier_timeout_s=args.classifier_timeout,
         rt_priority=args.rt_priority,
         scenario=args.scenario,
+        live=args.live,
     )
     stop = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())

@@ -48,6 +48,7 @@ class RunConfig:
     rt_priority: int = 0
     scenario: str = "adhoc"
     metadata: dict[str, str] = field(default_factory=dict)
+    live: str | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:

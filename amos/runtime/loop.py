@@ -30,6 +30,7 @@ import numpy as np
 import amos
 from amos.camera import CameraFrame, open_camera
 from amos.capture import TOPICS, Recorder
+from amos.capture.live import LiveView, parse_live_address
 from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller, ControlOutput
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
 from amos.mboard import MBoardError, MBoardLink, SensorReading
@@ -115,6 +116,7 @@ class _Run:
         self.config = config
         self.selector = selector
         self.recorder: Recorder | None = None
+        self.live: LiveView | None = None
         self.stop = stop
         self.clock = LockstepClock() if config.clock == "lockstep" else RealtimeClock()
         self.controller = Controller(c=selector.c, walk=config.walk)
@@ -139,8 +141,11 @@ class _Run:
     # -- recording -------------------------------------------------------------------------
 
     def write(self, topic: str, message: dict[str, Any], t_ns: int | None = None) -> None:
+        t_ns = self.t_ns if t_ns is None else t_ns
         if self.recorder is not None:
-            self.recorder.write(topic, message, self.t_ns if t_ns is None else t_ns)
+            self.recorder.write(topic, message, t_ns)
+        if self.live is not None:
+            self.live.write(topic, message, t_ns)
 
     def event(self, source: str, level: str, message: str) -> None:
         getattr(log, level)("%s: %s", source, message)
@@ -161,6 +166,8 @@ class _Run:
         """Called in the vision worker for every frame read."""
         if self.recorder is not None:
             self.recorder.write_image("/camera/image", frame.jpeg_bytes(), log_time_ns)
+        if self.live is not None:
+            self.live.write_image("/camera/image", frame.jpeg_bytes(), log_time_ns)
 
     # -- vision ------------------------------------------------------------------------------
 
@@ -330,6 +337,9 @@ def run_stack(
         if recorder is not None:
             recorder.register_all(TOPICS)
             run.recorder = recorder
+        if config.live is not None:
+            run.live = stack.enter_context(LiveView(parse_live_address(config.live)))
+            run.live.register_all(TOPICS)
         for problem in problems:
             run.event("run", "warning", problem)
         if config.camera is not None:

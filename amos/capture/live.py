@@ -1,0 +1,168 @@
+"""Live view: a run's capture topics served over the Foxglove WebSocket protocol.
+
+``LiveView`` has the recorder's caller side (``register``, ``register_all``,
+``write``, ``write_image``) and serves each topic with the official
+``foxglove-sdk`` server, so Foxglove (Open connection → Foxglove WebSocket,
+``ws://127.0.0.1:8765``) shows a run while it happens. It never slows the
+loop: a topic nobody subscribes to costs one ``has_sinks()`` call; a
+subscribed message is handed to a bounded queue and a publisher thread gives
+it to the server; when the queue is full (a slow client, a stalled thread)
+the message is dropped and counted. The server itself keeps at most
+``CLIENT_BACKLOG`` messages per client and drops the oldest beyond that.
+"""
+
+from __future__ import annotations
+
+import base64
+import ipaddress
+import json
+import logging
+import queue
+import threading
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import foxglove
+
+from amos.capture.errors import CaptureError
+from amos.capture.recorder import encode_message
+from amos.capture.schemas import COMPRESSED_IMAGE, TopicSpec
+
+log = logging.getLogger(__name__)
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+#: Messages waiting for the publisher thread; about 7 s of a run's traffic (~20 messages a step).
+QUEUE_SIZE = 4096
+#: Messages the server buffers per client before it drops that client's oldest.
+CLIENT_BACKLOG = 1024
+_STOP = object()
+
+
+@dataclass(frozen=True)
+class LiveAddress:
+    """Where the live view listens."""
+
+    host: str
+    port: int
+
+    @property
+    def loopback(self) -> bool:
+        return self.host == "localhost" or ipaddress.ip_address(self.host).is_loopback
+
+    def __str__(self) -> str:
+        return f"ws://{self.host}:{self.port}"
+
+
+def parse_live_address(text: str) -> LiveAddress:
+    """``PORT`` or ``HOST:PORT`` (HOST an IP address or "localhost"); the host defaults to 127.0.0.1."""
+    host, _, port_text = text.rpartition(":")
+    host = host.strip("[]") or DEFAULT_HOST
+    try:
+        port = int(port_text)
+        if host != "localhost":
+            ipaddress.ip_address(host)
+    except ValueError:
+        raise CaptureError(f"--live wants [HOST:]PORT with HOST an IP address, got {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise CaptureError(f"--live port must be 0-65535, got {port}")
+    return LiveAddress(host, port)
+
+
+@dataclass(frozen=True)
+class LiveStats:
+    """Messages handed to the server, and dropped because the queue was full."""
+
+    published: int
+    dropped: int
+
+
+class LiveView:
+    """Serve topics live; ``close`` (or ``with``) stops the server."""
+
+    def __init__(self, address: LiveAddress, name: str = "amos") -> None:
+        self._context = foxglove.Context()
+        try:
+            self._server = foxglove.start_server(
+                name=name, host=address.host, port=address.port, context=self._context,
+                message_backlog_size=CLIENT_BACKLOG,
+            )
+        except Exception as exc:  # the SDK raises its own RuntimeError subclasses
+            raise CaptureError(f"cannot serve the live view on {address}: {exc}") from exc
+        self.address = LiveAddress(address.host, self._server.port)
+        self.path = str(self.address)
+        self._channels: dict[str, foxglove.Channel] = {}
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=QUEUE_SIZE)
+        self._published = 0
+        self._dropped = 0
+        self._thread = threading.Thread(target=self._publish, name="live-view", daemon=True)
+        self._thread.start()
+        log.info("live view on %s", self.address)
+
+    def register(self, topic: str, schema_name: str, json_schema: Mapping[str, Any]) -> None:
+        """Advertise ``topic`` with its JSON schema; a topic registers once."""
+        if topic in self._channels:
+            raise CaptureError(f"topic {topic} is already registered")
+        schema = foxglove.Schema(name=schema_name, encoding="jsonschema",
+                                 data=json.dumps(json_schema).encode())
+        self._channels[topic] = foxglove.Channel(topic, message_encoding="json", schema=schema,
+                                                 context=self._context)
+
+    def register_all(self, topics: Mapping[str, TopicSpec]) -> None:
+        for topic, spec in topics.items():
+            self.register(topic, spec.schema_name, spec.json_schema)
+
+    def wants(self, topic: str) -> bool:
+        """Whether a client subscribes to ``topic`` now."""
+        channel = self._channels.get(topic)
+        return channel is not None and channel.has_sinks()
+
+    def write(self, topic: str, message: Mapping[str, Any], log_time_ns: int) -> None:
+        """Queue ``message`` for subscribers of ``topic``, if there are any."""
+        if self.wants(topic):
+            self.write_encoded(topic, encode_message(message), log_time_ns)
+
+    def write_encoded(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        """Queue an already JSON-encoded message (the recorder's bytes) for ``topic``'s subscribers."""
+        channel = self._channels.get(topic)
+        if channel is None or not channel.has_sinks():
+            return
+        try:
+            self._queue.put_nowait((channel, data, int(log_time_ns)))
+        except queue.Full:
+            self._dropped += 1
+
+    def write_image(self, topic: str, jpeg: bytes, log_time_ns: int, frame_id: str = "camera") -> None:
+        """A JPEG as ``foxglove.CompressedImage`` (registered on first use)."""
+        if topic not in self._channels:
+            self.register(topic, COMPRESSED_IMAGE.schema_name, COMPRESSED_IMAGE.json_schema)
+        if not self.wants(topic):
+            return
+        sec, nsec = divmod(int(log_time_ns), 1_000_000_000)
+        self.write(topic, {"timestamp": {"sec": sec, "nsec": nsec}, "frame_id": frame_id,
+                           "data": base64.b64encode(jpeg).decode("ascii"), "format": "jpeg"}, log_time_ns)
+
+    @property
+    def stats(self) -> LiveStats:
+        return LiveStats(self._published, self._dropped)
+
+    def close(self) -> None:
+        """Stop the publisher and the server; idempotent."""
+        if not self._thread.is_alive():
+            return
+        self._queue.put(_STOP)
+        self._thread.join()
+        self._server.stop()
+        log.info("live view closed: %d messages published, %d dropped", self._published, self._dropped)
+
+    def __enter__(self) -> LiveView:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def _publish(self) -> None:
+        while (item := self._queue.get()) is not _STOP:
+            channel, data, log_time = item
+            channel.log(data, log_time=log_time)
+            self._published += 1
