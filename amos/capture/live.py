@@ -4,8 +4,8 @@
 ``write``, ``write_image``) and serves each topic with the official
 ``foxglove-sdk`` server, so Foxglove (Open connection → Foxglove WebSocket,
 ``ws://127.0.0.1:8765``) shows a run while it happens. It never slows the
-loop: a topic nobody subscribes to costs one ``has_sinks()`` call; a
-subscribed message is handed to a bounded queue and a publisher thread gives
+loop: a topic nobody subscribes to costs one set lookup (the server's
+subscribe and unsubscribe callbacks keep the set); a subscribed message is handed to a bounded queue and a publisher thread gives
 it to the server; when the queue is full (a slow client, a stalled thread)
 the message is dropped and counted. The server itself keeps at most
 ``CLIENT_BACKLOG`` messages per client and drops the oldest beyond that.
@@ -77,15 +77,32 @@ class LiveStats:
     dropped: int
 
 
+class _Subscriptions:
+    """The server's listener: how many clients subscribe to each topic."""
+
+    def __init__(self) -> None:
+        self.count: dict[str, int] = {}
+        self.topics: frozenset[str] = frozenset()
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        self.count[channel.topic] = self.count.get(channel.topic, 0) + 1
+        self.topics = frozenset(t for t, n in self.count.items() if n > 0)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        self.count[channel.topic] = max(0, self.count.get(channel.topic, 0) - 1)
+        self.topics = frozenset(t for t, n in self.count.items() if n > 0)
+
+
 class LiveView:
     """Serve topics live; ``close`` (or ``with``) stops the server."""
 
     def __init__(self, address: LiveAddress, name: str = "amos") -> None:
         self._context = foxglove.Context()
+        self._subscriptions = _Subscriptions()
         try:
             self._server = foxglove.start_server(
                 name=name, host=address.host, port=address.port, context=self._context,
-                message_backlog_size=CLIENT_BACKLOG,
+                message_backlog_size=CLIENT_BACKLOG, server_listener=self._subscriptions,
             )
         except Exception as exc:  # the SDK raises its own RuntimeError subclasses
             raise CaptureError(f"cannot serve the live view on {address}: {exc}") from exc
@@ -114,8 +131,7 @@ class LiveView:
 
     def wants(self, topic: str) -> bool:
         """Whether a client subscribes to ``topic`` now."""
-        channel = self._channels.get(topic)
-        return channel is not None and channel.has_sinks()
+        return topic in self._subscriptions.topics
 
     def write(self, topic: str, message: Mapping[str, Any], log_time_ns: int) -> None:
         """Queue ``message`` for subscribers of ``topic``, if there are any."""
@@ -124,11 +140,10 @@ class LiveView:
 
     def write_encoded(self, topic: str, data: bytes, log_time_ns: int) -> None:
         """Queue an already JSON-encoded message (the recorder's bytes) for ``topic``'s subscribers."""
-        channel = self._channels.get(topic)
-        if channel is None or not channel.has_sinks():
+        if topic not in self._subscriptions.topics:
             return
         try:
-            self._queue.put_nowait((channel, data, int(log_time_ns)))
+            self._queue.put_nowait((self._channels[topic], data, int(log_time_ns)))
         except queue.Full:
             self._dropped += 1
 
