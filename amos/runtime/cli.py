@@ -53,6 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rt-priority", type=int, default=default["rt_priority"], metavar="N",
                    help="realtime: run the loop thread SCHED_FIFO at priority N (needs privilege; 0 = off)")
     p.add_argument("--scenario", default=default["scenario"], help="scenario name stored in the capture (default %(default)s)")
+    p.add_argument("--live", metavar="[HOST:]PORT",
+                   help="serve the run's topics to Foxglove over WebSocket (host default 127.0.0.1; "
+                        "give 0.0.0.0:PORT to serve other machines)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     p.set_defaults(func=_run)
 
@@ -80,6 +83,7 @@ def _run(args: argparse.Namespace) -> int:
         classifier_timeout_s=args.classifier_timeout,
         rt_priority=args.rt_priority,
         scenario=args.scenario,
+        live=args.live,
     )
     with stop_on_signals() as stop:
         summary = run_stack(config, stop=stop)

@@ -57,6 +57,7 @@ class RunConfig:
     rt_priority: int = 0
     scenario: str = "adhoc"
     metadata: dict[str, str] = field(default_factory=dict)
+    live: str | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -77,6 +78,10 @@ class RunConfig:
             raise RunError("--model needs --camera: there is nothing to classify")
         if not 0 <= self.rt_priority <= 99:
             raise RunError(f"rt_priority must be in 0..99, got {self.rt_priority}")
+        if self.live is not None:
+            from amos.capture.live import parse_live_address
+
+            parse_live_address(self.live)  # a CaptureError says what is wrong with it
 
 
 def _check_range(flag: str, value: float, low: float, high: float, unit: str) -> None:
@@ -99,6 +104,7 @@ class RunSummary:
     classifier_deaths: each death of the classifier process with its cause
     (exit code or signal, stderr tail); classifier_restarts: restarts that worked.
     capture_error: why the capture could not be written, None if it could.
+    live: the live view's ``LiveStats`` (messages published, dropped), None without ``--live``.
     gait_switches: ``GaitDecision.to_dict()`` plus "step", in order.
     timing: real-time loop timing (``TimingStats.to_dict()``), None in lockstep.
     log_duration_s: steps × 0.0372 s in lockstep, the loop's wall time in real
@@ -131,6 +137,7 @@ class RunSummary:
     classifier_restarts: int = 0
     classifier_deaths: tuple[str, ...] = ()
     capture_error: str | None = None
+    live: dict[str, int] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out = dict(self.__dict__)

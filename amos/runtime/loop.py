@@ -34,7 +34,8 @@ import numpy as np
 
 import amos
 from amos.camera import open_camera
-from amos.capture import CaptureError, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
+from amos.capture import CaptureError, CaptureLogHandler, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
+from amos.capture.live import LiveView, parse_live_address
 from amos.control import CONTROL_PERIOD_S, Controller
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
 from amos.mboard import MBoardError, MBoardLink
@@ -263,6 +264,7 @@ def _summary(parts: RunParts, stop: Stop, steps: int, times: tuple[float, float]
         classifier_restarts=getattr(classifier, "restarts", 0),
         classifier_deaths=tuple(getattr(classifier, "deaths", ())),
         capture_error=str(parts.rec.failed) if parts.rec.failed is not None else None,
+        live=dataclasses.asdict(parts.rec.live.stats) if parts.rec.live is not None else None,
     )
 
 
@@ -348,11 +350,19 @@ def _open(stack: contextlib.ExitStack, config: RunConfig, selector: GaitSelector
         stack.callback(_close_capture, recorder, rec)
     if recorder is not None:
         rec.attach(recorder)
-        handler = recorder.log_handler(lambda: clock.log_time_ns(rec.step))  # the stack's log → /log
-        logging.getLogger("amos").addHandler(handler)
-        stack.callback(logging.getLogger("amos").removeHandler, handler)
+        _log_into(stack, recorder.log_handler(lambda: clock.log_time_ns(rec.step)))
+    if config.live is not None:
+        live = stack.enter_context(LiveView(parse_live_address(config.live)))
+        rec.attach_live(live)
+        _log_into(stack, CaptureLogHandler(live, lambda: clock.log_time_ns(rec.step)))
     feed = VisionFeed(None, selector, rec, lockstep=clock.lockstep, frame_every=config.frame_every,
                       timeout_s=config.classifier_timeout_s)
     controller = Controller(c=selector.c, walk=config.walk)
     parts = RunParts(config, clock, controller, selector, LinkWatchdog(config.max_link_failures), link, rec, feed, stop)
     return parts, problems
+
+
+def _log_into(stack: contextlib.ExitStack, handler: logging.Handler) -> None:
+    """The stack's log records go to ``handler`` (/log) until the run ends."""
+    logging.getLogger("amos").addHandler(handler)
+    stack.callback(logging.getLogger("amos").removeHandler, handler)

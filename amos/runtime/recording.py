@@ -17,6 +17,7 @@ from typing import Any
 
 from amos.camera import CameraFrame
 from amos.capture import TOPICS, CaptureError, Recorder
+from amos.capture.live import LiveView
 
 log = logging.getLogger(__name__)
 
@@ -30,6 +31,7 @@ class RunRecorder:
     def __init__(self) -> None:
         self.capture: Recorder | None = None
         self._active: Recorder | None = None
+        self.live: LiveView | None = None
         self.failed: CaptureError | None = None
         self.warnings: list[str] = []
         self.step = 0
@@ -43,18 +45,26 @@ class RunRecorder:
         self.capture = self._active = recorder
         self._guard(recorder.register_all, TOPICS)
 
+    def attach_live(self, live: LiveView) -> None:
+        """Serve every message to the live view's subscribers too; the stack's TOPICS are advertised."""
+        live.register_all(TOPICS)
+        self.live = live
+
     @property
     def recording(self) -> bool:
-        """True while messages go to a capture."""
-        return self._active is not None
+        """True while messages go to a capture or a live view."""
+        return self._active is not None or self.live is not None
 
     def at(self, step: int, t_ns: int) -> None:
         """Messages from now on belong to ``step`` at log time ``t_ns``."""
         self.step, self.t_ns = step, t_ns
 
     def write(self, topic: str, message: dict[str, Any], t_ns: int | None = None) -> None:
+        t_ns = self.t_ns if t_ns is None else t_ns
         if self._active is not None:
-            self._guard(self._active.write, topic, message, self.t_ns if t_ns is None else t_ns)
+            self._guard(self._active.write, topic, message, t_ns)
+        if self.live is not None:
+            self.live.write(topic, message, t_ns)
 
     def event(self, source: str, level: str, message: str) -> None:
         """Log, keep as a warning (unless info) and record on /run/events."""
@@ -68,7 +78,7 @@ class RunRecorder:
         (self._tx if direction == "tx" else self._rx).extend(data)
 
     def flush_bytes(self) -> None:
-        if self._active is None:
+        if not self.recording:
             self._tx.clear()
             self._rx.clear()
             return
@@ -81,6 +91,8 @@ class RunRecorder:
         """The vision worker's frame hook (its own thread): the frame as /camera/image."""
         if self._active is not None:
             self._guard(self._active.write_image, "/camera/image", frame.jpeg_bytes(), log_time_ns)
+        if self.live is not None:
+            self.live.write_image("/camera/image", frame.jpeg_bytes(), log_time_ns)
 
     def messages(self) -> int:
         """Messages the capture accepted so far."""
