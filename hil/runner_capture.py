@@ -66,6 +66,7 @@ def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], ch
                   metadata: dict[str, str], marks: Sequence[dict[str, Any]] = ()) -> Path:
     """Write the stack's messages, the truth, the boundary marks and the checks into one MCAP file."""
     from amos.capture import Recorder
+    from hil.scene import SCENE_TOPICS, scene_messages
 
     meta = {}
     for record in stack_capture.metadata.values():
@@ -86,6 +87,10 @@ def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], ch
         items = [(m.log_time_ns, m.topic, m.message) for m in stack_capture.messages]
         offset = truth_offset_ns(stack_capture, truth)
         items += [(int(round(float(t["t_s"]) * 1e9)) + offset, _TOPIC_TRUTH, t) for t in truth]
+        drawing = scene_messages(truth, offset)
+        if drawing:
+            rec.register_all(SCENE_TOPICS)
+            items += drawing
         if marks:
             rec.register(MARKS_TOPIC, MARK_SCHEMA["title"], MARK_SCHEMA)
             step_ns = {int(m.message["step"]): m.log_time_ns for m in stack_capture.topic("/control/neurons")}

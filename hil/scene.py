@@ -14,16 +14,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from amos.capture import TopicSpec
+from emulator.body import TORSO_LENGTH_M
 
 TOPIC_SCENE = "/emulator/scene"
 TOPIC_TRANSFORM = "/emulator/body_tf"
 WORLD_FRAME = "world"
 BODY_FRAME = "body"
+#: The robot is drawn every SCENE_EVERY steps (13 Hz: smooth to the eye, half the bytes).
+SCENE_EVERY = 2
 #: Lateral offset of the left legs' drawing (m).
 LEFT_Y_M = 0.1
 _GREEN = {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0}
@@ -55,18 +58,20 @@ class RobotPicture:
 
 
 def picture_from_truth(row: Mapping[str, Any]) -> RobotPicture | None:
-    """The picture of one truth row; None for rows without leg geometry (older captures)."""
-    if "legs_xz_m" not in row:
+    """The picture of one emulator truth row (emulator.truth); None for rows without leg geometry."""
+    if "legs_xz" not in row or "ground_xz" not in row:
         return None
+    x, z, pitch = float(row["x_m"]), float(row["z_m"]), math.radians(float(row["pitch_deg"]))
+    half = np.array([math.cos(pitch), math.sin(pitch)]) * TORSO_LENGTH_M / 2
     return RobotPicture(
         t_s=float(row["t_s"]),
-        x_m=float(row["x_m"]),
-        z_m=float(row["z_m"]),
+        x_m=x,
+        z_m=z,
         pitch_deg=float(row["pitch_deg"]),
-        body=np.asarray(row["body_xz_m"], dtype=np.float64).reshape(2, 2),
-        legs=np.asarray(row["legs_xz_m"], dtype=np.float64).reshape(6, -1, 2),
+        body=np.array([[x, z] - half, [x, z] + half]),
+        legs=np.asarray(row["legs_xz"], dtype=np.float64).reshape(6, -1, 2),
         on_ground=np.asarray(row["foot_on_ground"], dtype=bool),
-        ground=np.asarray(row["ground_xz_m"], dtype=np.float64).reshape(-1, 2),
+        ground=np.asarray(row["ground_xz"], dtype=np.float64).reshape(-1, 2),
         terrain=str(row["terrain"]),
     )
 
@@ -120,6 +125,23 @@ def frame_transform(picture: RobotPicture, t_ns: int) -> dict[str, Any]:
             "translation": {"x": picture.x_m, "y": LEFT_Y_M / 2, "z": picture.z_m},
             # nose up is a negative rotation about +y (x forward, z up)
             "rotation": {"x": 0.0, "y": -math.sin(half), "z": 0.0, "w": math.cos(half)}}
+
+
+def scene_messages(truth: Sequence[Mapping[str, Any]], offset_ns: int) -> list[tuple[int, str, dict[str, Any]]]:
+    """(log time, topic, message) of the drawing of every SCENE_EVERY-th truth row that has leg geometry.
+
+    ``offset_ns`` puts the truth's simulated seconds on the capture's clock
+    (hil.runner_capture.truth_offset_ns).
+    """
+    items: list[tuple[int, str, dict[str, Any]]] = []
+    for row in truth[::SCENE_EVERY]:
+        picture = picture_from_truth(row)
+        if picture is None:
+            continue
+        t_ns = int(round(picture.t_s * 1e9)) + offset_ns
+        items += [(t_ns, TOPIC_TRANSFORM, frame_transform(picture, t_ns)),
+                  (t_ns, TOPIC_SCENE, scene_update(picture, t_ns))]
+    return items
 
 
 def _schema(props: dict[str, Any], required: list[str]) -> dict[str, Any]:
