@@ -1,9 +1,10 @@
 """A short side-view animation (GIF) of the emulated robot around a moment of a run.
 
 ``write_side_view_gif`` draws the robot's ``RobotPicture`` frames (body, legs,
-feet coloured by contact, the ground profile) with the terrain under the body
-and the gait label of the step in each frame's title; triage writes one for
-the seconds around each failed check or classification miss.
+feet green on the ground and grey in the air, the ground profile) with the
+time, the terrain under the body and the step's gait label on each frame.
+Drawn with Pillow directly (about a millisecond a frame), since triage may
+write several.
 """
 
 from __future__ import annotations
@@ -11,18 +12,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+from PIL import Image, ImageDraw
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
-
-from hil.scene import RobotPicture  # noqa: E402
+from hil.scene import RobotPicture
 
 #: Frames per second of the GIF; every frame shows one captured step.
 GIF_FPS = 10
 #: At most this many frames (steps are subsampled evenly beyond it).
 MAX_FRAMES = 60
+#: Picture size (pixels) and scale (pixels per metre); the view follows the body.
+WIDTH, HEIGHT, PX_PER_M = 480, 220, 500
+#: The GIF's palette: white, body, leg, ground, foot on, foot off, text (drawn by index: no quantising).
+_PALETTE = [(255, 255, 255), (65, 105, 225), (255, 140, 0), (139, 69, 19), (0, 160, 0), (150, 150, 150), (0, 0, 0)]
+_WHITE, _BODY, _LEG, _GROUND, _ON, _OFF, _TEXT = range(len(_PALETTE))
 
 
 def _subsample(n: int) -> list[int]:
@@ -31,35 +33,32 @@ def _subsample(n: int) -> list[int]:
     return [round(i * (n - 1) / (MAX_FRAMES - 1)) for i in range(MAX_FRAMES)]
 
 
+def draw_frame(p: RobotPicture, label: str, title: str) -> Image.Image:
+    """One frame: the robot in the sagittal plane, the view centred on its body."""
+    image = Image.new("P", (WIDTH, HEIGHT), _WHITE)
+    image.putpalette([v for rgb in _PALETTE for v in rgb])
+    draw = ImageDraw.Draw(image)
+
+    def px(x: float, z: float) -> tuple[float, float]:
+        return WIDTH / 2 + (x - p.x_m) * PX_PER_M, HEIGHT * 0.4 - (z - p.z_m) * PX_PER_M
+
+    draw.line([px(x, z) for x, z in p.ground], fill=_GROUND, width=2)
+    draw.line([px(x, z) for x, z in p.body], fill=_BODY, width=8)
+    for leg, on in zip(p.legs, p.on_ground):
+        draw.line([px(x, z) for x, z in leg], fill=_LEG, width=3)
+        fx, fz = px(*leg[-1])
+        draw.ellipse([fx - 5, fz - 5, fx + 5, fz + 5], fill=_ON if on else _OFF)
+    draw.text((6, 4), f"{title}", fill=_TEXT)
+    draw.text((6, 18), f"t = {p.t_s:.2f} s   x = {p.x_m:.2f} m   {p.terrain}   gait: {label}", fill=_TEXT)
+    return image
+
+
 def write_side_view_gif(pictures: Sequence[RobotPicture], labels: Sequence[str], out: Path,
                         title: str) -> Path:
     """Animate ``pictures`` (one per step, ``labels`` the gait label of each) into ``out``."""
     if not pictures or len(pictures) != len(labels):
         raise ValueError("need one gait label per picture and at least one picture")
-    keep = _subsample(len(pictures))
-    fig, ax = plt.subplots(figsize=(6, 2.6), dpi=80)
-    (ground,) = ax.plot([], [], color="saddlebrown", lw=1.5)
-    (body,) = ax.plot([], [], color="royalblue", lw=4)
-    legs = [ax.plot([], [], color="darkorange", lw=1.5)[0] for _ in range(6)]
-    feet = ax.scatter([0.0] * 6, [0.0] * 6, s=18, zorder=3)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-
-    def draw(k: int) -> list:
-        p = pictures[keep[k]]
-        ground.set_data(p.ground[:, 0], p.ground[:, 1])
-        body.set_data(p.body[:, 0], p.body[:, 1])
-        for line, leg in zip(legs, p.legs):
-            line.set_data(leg[:, 0], leg[:, 1])
-        feet.set_offsets(p.legs[:, -1, :])
-        feet.set_color(["green" if on else "grey" for on in p.on_ground])
-        ax.set_xlim(p.x_m - 0.45, p.x_m + 0.45)
-        ax.set_ylim(p.z_m - 0.3, p.z_m + 0.15)
-        ax.set_title(f"{title}  t={p.t_s:.2f} s  {p.terrain}  gait: {labels[keep[k]]}", fontsize=8)
-        return [ground, body, feet, *legs]
-
-    animation = FuncAnimation(fig, draw, frames=len(keep), blit=False)
+    frames = [draw_frame(pictures[i], labels[i], title) for i in _subsample(len(pictures))]
     out.parent.mkdir(parents=True, exist_ok=True)
-    animation.save(out, writer=PillowWriter(fps=GIF_FPS))
-    plt.close(fig)
+    frames[0].save(out, save_all=True, append_images=frames[1:], duration=round(1000 / GIF_FPS), loop=0)
     return out

@@ -8,6 +8,7 @@ the bench's own gait analysis (``hil.analysis``) and writes into ``out``::
     summary.json      the summary dict (also printed with --json)
     gait.png          gait diagram: feet against time, cycles coloured by gait
     timeline.png      terrain under the body / camera vs classified, c, current
+    moments/          side-view GIFs of the robot around each failed check and miss
     misses/           JPEGs of the misclassified frames
                       (frame-<n>-step-<s>-<classified>-not-<truth>.jpg)
 
@@ -323,10 +324,12 @@ def triage(path: str | Path, out: str | Path | None) -> dict[str, Any]:
     }
     summary["metadata"].pop(SCENARIO_KEY, None)
     if out_dir is not None:
+        from hil.triage_anim import write_moment_gifs
         from hil.triage_plots import plot_gait, plot_timeline
 
         summary["outputs"]["gait_diagram"] = plot_gait(run, analysis, out_dir / "gait.png").name
         summary["outputs"]["timeline"] = plot_timeline(run, miss_list, out_dir / "timeline.png").name
+        summary["outputs"]["moments"] = write_moment_gifs(run, analysis, summary, out_dir)
         (out_dir / "summary.md").write_text(markdown(summary, run), encoding="utf-8")
         summary["outputs"]["summary"] = "summary.md"
         summary["outputs"]["json"] = "summary.json"
@@ -408,6 +411,10 @@ def markdown(s: dict[str, Any], run: RunData) -> str:
         shown = [m for m in s["misses"] if m["image"]][:6]
         if shown:
             lines += [""] + [f"![step {m['step']}: {m['classified']} ≠ {m['truth']}]({m['image']})" for m in shown]
+        lines.append("")
+    if s["outputs"].get("moments"):
+        lines += ["## The robot at each failed check and miss", ""]
+        lines += [f"- {m['name']} (t = {m['t_s']} s): ![{m['name']}]({m['file']})" for m in s["outputs"]["moments"]]
         lines.append("")
     f = s["faults"]
     lines += ["## Link faults", ""]

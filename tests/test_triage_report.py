@@ -20,6 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import Writer
+from PIL import Image
 
 from amos.capture import TOPICS, Recorder
 from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller
@@ -27,13 +28,14 @@ from amos.gait import GaitSelector, load_gait_table
 from amos.mboard.codec import SENSOR_REQUEST, encode_motors
 from amos.mboard.sensors import decode_reply
 from emulator.board import BoardProtocol, ReceivedMotorFrame, SensorRequest
-from emulator.body import Robot
+from emulator.body import Robot, leg_points_world
 from emulator.camera import CAMERA_AHEAD_M, CameraRenderer, CameraView, TextureImages
 from emulator.course import TERRAIN_CLASSES, parse_course
 from emulator.sensors import SensorEncoder, SensorReply
 from emulator.wiring import bytes_to_degrees
 from hil.cli import main as hil_main
 from hil.triage import triage
+from hil.triage_anim import MAX_GIFS
 from hil.triage_data import TriageError
 
 SCENARIO = """\
@@ -67,12 +69,13 @@ class _Cls:
         self.terrain, self.group, self.confidence = terrain, TERRAIN_CLASSES[terrain], 0.9
 
 
-def _truth(step: int, state) -> dict:
+def _truth(step: int, robot) -> dict:
     """The /emulator/truth fields triage reads (emulator.truth's record has more)."""
-    return {"step": step, "t_s": state.t_s, "x_m": state.x_m, "pitch_deg": state.pitch_deg,
+    state = robot.state
+    return {"step": step, "t_s": state.t_s, "x_m": state.x_m, "z_m": state.z_m, "pitch_deg": state.pitch_deg,
             "foot_force_N": state.foot_force_N, "foot_on_ground": state.foot_on_ground.tolist(),
             "terrain": state.terrain, "group": state.group, "current_A": state.current_A,
-            "energy_J": state.energy_J}
+            "energy_J": state.energy_J, "legs_xz": leg_points_world(state), "ground_xz": robot.ground_profile()}
 
 
 def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, truth=True,
@@ -127,7 +130,7 @@ def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, 
             state = robot.state
             injected["body"].append(state.terrain)
             if truth:
-                rec.write("/emulator/truth", _truth(step + 1, state), t)
+                rec.write("/emulator/truth", _truth(step + 1, robot), t)
             if step in error_steps:
                 rec.write("/mboard/tx", {"step": step, "length": len(tx), "hex": tx.hex()}, t)
                 rec.write("/mboard/errors", {"step": step, "kind": "LinkTimeout", "message": "no reply in 0.2 s",
@@ -203,6 +206,13 @@ def test_triage_report(run, tmp_path):
         assert (out / name).stat().st_size > 0
     assert (out / "gait.png").read_bytes()[:4] == b"\x89PNG"
     md = (out / "summary.md").read_text()
+    # A side-view GIF of the robot around each miss (the failed check has no segment times to place it).
+    gifs = s["outputs"]["moments"]
+    assert [g["name"] for g in gifs] == [f"miss at step {m['step']}" for m in s["misses"]][:MAX_GIFS]
+    for g in gifs:
+        with Image.open(out / g["file"]) as gif:
+            assert gif.format == "GIF" and gif.n_frames > 10
+        assert g["file"] in md
     assert "![gait diagram](gait.png)" in md and "![timeline](timeline.png)" in md and "**FAIL**" in md
     assert json.loads((out / "summary.json").read_text())["misses"] == s["misses"]
 

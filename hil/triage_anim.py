@@ -1,0 +1,82 @@
+"""Side-view GIFs of the moments a triage points at: each failed check and each classification miss.
+
+A moment is a step: a miss's step; for a failed segment check, the middle of
+that segment; for a failed transition, the body's crossing. Each GIF shows
+``WINDOW_S`` seconds either side of it, drawn from the emulator's truth
+(hil.scene), titled with the terrain under the body and each step's gait
+label (the label of the gait-analysis cycle the step is in). Captures
+without leg geometry in their truth (the rig, older captures) get none.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+from amos.control import CONTROL_PERIOD_S
+from hil.scene import RobotPicture, picture_from_truth
+from hil.side_view import write_side_view_gif
+from hil.triage_data import RunData
+
+#: Seconds shown either side of a moment.
+WINDOW_S = 2.0
+#: At most this many GIFs per triage (the first misses and failed checks).
+MAX_GIFS = 6
+_SEGMENT_CHECK = re.compile(r"^segment (\d+) ")
+_TRANSITION_CHECK = re.compile(r"^transition at ([0-9.]+) m")
+
+
+def moments(summary: dict[str, Any]) -> list[tuple[str, float]]:
+    """(name, seconds from the first step) of each failed check and each miss, at most MAX_GIFS."""
+    found: list[tuple[str, float]] = []
+    verdict = summary.get("verdict") or {}
+    segments, transitions = verdict.get("segments", []), verdict.get("transitions", [])
+    for check in verdict.get("assertions", []):
+        if check.get("passed") is not False:
+            continue
+        name = str(check.get("name", "check"))
+        at = _check_time(name, segments, transitions)
+        if at is not None:
+            found.append((name, at))
+    found += [(f"miss at step {m['step']}", float(m["t_s"])) for m in summary.get("misses", [])
+              if isinstance(m.get("t_s"), (int, float))]
+    return found[:MAX_GIFS]
+
+
+def _check_time(name: str, segments: list[dict], transitions: list[dict]) -> float | None:
+    if (m := _SEGMENT_CHECK.match(name)) and int(m.group(1)) < len(segments):
+        seg = segments[int(m.group(1))]
+        if isinstance(seg.get("start_s"), (int, float)) and isinstance(seg.get("stop_s"), (int, float)):
+            return (seg["start_s"] + seg["stop_s"]) / 2
+    if m := _TRANSITION_CHECK.match(name):
+        for t in transitions:
+            if t.get("boundary_m") is not None and abs(t["boundary_m"] - float(m.group(1))) < 1e-6:
+                return t.get("at_s")
+    return None
+
+
+def step_labels(run: RunData, analysis: Any) -> list[str]:
+    """Each row's gait label: the label of the analysis cycle it is in, else "unknown"."""
+    labels = ["unknown"] * run.steps
+    for cycle in analysis.cycles:
+        labels[cycle.start:cycle.stop] = [cycle.gait] * (cycle.stop - cycle.start)
+    return labels
+
+
+def write_moment_gifs(run: RunData, analysis: Any, summary: dict[str, Any], out_dir: Path) -> list[dict[str, Any]]:
+    """A GIF per moment into ``out_dir/moments/``; returns what was written (name, t_s, file)."""
+    labels = step_labels(run, analysis)
+    half = round(WINDOW_S / CONTROL_PERIOD_S)
+    written = []
+    for k, (name, t_s) in enumerate(moments(summary)):
+        row = run.index(run.step0 + round(t_s / CONTROL_PERIOD_S))
+        rows = range(max(0, row - half), min(run.steps, row + half + 1))
+        frames: list[tuple[RobotPicture, str]] = [
+            (p, labels[i]) for i in rows if run.truth[i] and (p := picture_from_truth(run.truth[i])) is not None]
+        if not frames:
+            continue
+        out = out_dir / "moments" / f"moment-{k}-{re.sub(r'[^A-Za-z0-9.]+', '-', name)[:60]}.gif"
+        write_side_view_gif([p for p, _ in frames], [g for _, g in frames], out, name)
+        written.append({"name": name, "t_s": round(t_s, 3), "file": f"moments/{out.name}"})
+    return written
