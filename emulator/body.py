@@ -214,7 +214,7 @@ class Robot:
         self._torso = torso
         self._x0 = torso.position.x
 
-        self._torque = np.zeros(len(MOTOR_NAMES))
+        self._torque = [0.0] * len(MOTOR_NAMES)
         self._feet = FeetContacts(FOOT_RADIUS_M, TOTAL_MASS_KG * GRAVITY)
         self._load = [0.0] * 6  # normal force per foot, last substep
         self._t = 0.0
@@ -274,8 +274,8 @@ class Robot:
     def _substep(self, dt: float) -> None:
         servos = self._servos
         servos.step(dt, self._torque)
-        legs = _legs(servos.angle_deg.tolist())
-        qdot = np.radians(servos.velocity_deg_s).tolist()
+        legs = _legs(servos.angles)
+        qdot = [math.radians(v) for v in servos.velocities]
         # Each foot's velocity relative to the torso (body frame), and the TC sweep's part of it (body x).
         stroke_b, push = [], []
         for (_, _, j00, j01, j02, j11, j12, *_), (tc, ctr, fti) in zip(legs, _LEG_JOINT_TUPLES):
@@ -305,9 +305,9 @@ class Robot:
             b0, b1 = -(c * f_x + s * f_z), -(-s * f_x + c * f_z)
             torque[joints[0]], torque[joints[1]], torque[joints[2]] = (
                 j00 * b0 + 0.0 * b1, j01 * b0 + j11 * b1, j02 * b0 + j12 * b1)
-        self._torque = np.array(torque)
+        self._torque = torque
         self._space.step(dt)
-        current = IDLE_CURRENT_A + float(servos.current_A(self._torque).sum())
+        current = IDLE_CURRENT_A + float(servos.current_A(np.array(torque)).sum())
         self._current = min(current, MAX_CURRENT_A)
         self._energy += self._current * SUPPLY_V * dt
 
@@ -325,7 +325,7 @@ class Robot:
             speed_m_s=speed,
             foot_force_N=force,
             foot_on_ground=on_ground,
-            joint_deg=self._servos.angle_deg.copy(),
+            joint_deg=self._servos.angle_deg,
             current_A=self._current,
             energy_J=self._energy,
             terrain=segment.terrain,

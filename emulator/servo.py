@@ -8,7 +8,7 @@ import numpy as np
 
 from emulator.joints import LIMITS_DEG, MOTOR_NAMES
 
-_LOW, _HIGH = LIMITS_DEG[:, 0].copy(), LIMITS_DEG[:, 1].copy()
+_LOW, _HIGH = LIMITS_DEG[:, 0].tolist(), LIMITS_DEG[:, 1].tolist()
 
 
 @dataclass(frozen=True)
@@ -40,45 +40,85 @@ class Servos:
     no-load speed reduced linearly by the torque it works against (zero at
     stall torque); a load above the holding torque back-drives it. A
     stuck servo stays where it is and draws stall current.
+
+    The state is kept as lists of floats (`angles`, `velocities`), stepped one
+    servo at a time: on 19 values numpy's per-call cost is most of the work.
+    Each operation is the IEEE operation, in the order, of the array form this
+    replaced (ties of np.minimum / np.maximum go to the second operand, as in
+    the conditional expressions), so the results are the same bit for bit.
     """
 
     def __init__(self, initial_deg: np.ndarray, spec: ServoSpec = ServoSpec()) -> None:
         self.spec = spec
-        self.angle_deg = np.clip(np.asarray(initial_deg, dtype=np.float64), LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])
-        self.target_deg = self.angle_deg.copy()
-        self.velocity_deg_s = np.zeros(len(MOTOR_NAMES))
-        self.stuck = np.zeros(len(MOTOR_NAMES), dtype=bool)
+        start = np.clip(np.asarray(initial_deg, dtype=np.float64), LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])
+        self.angles: list[float] = start.tolist()
+        self.velocities: list[float] = [0.0] * len(MOTOR_NAMES)
+        self._targets: list[float] = list(self.angles)
+        self._stuck = [False] * len(MOTOR_NAMES)
+
+    @property
+    def angle_deg(self) -> np.ndarray:
+        """Actual angles (19,) float64 degrees (a copy)."""
+        return np.array(self.angles)
+
+    @property
+    def velocity_deg_s(self) -> np.ndarray:
+        """Angular speeds (19,) float64 degrees per second (a copy)."""
+        return np.array(self.velocities)
+
+    @property
+    def target_deg(self) -> np.ndarray:
+        """Targets (19,) float64 degrees, clipped to the joint limits (a copy)."""
+        return np.array(self._targets)
+
+    @property
+    def stuck(self) -> np.ndarray:
+        """Which servos are stuck, (19,) bool (a copy)."""
+        return np.array(self._stuck)
 
     def set_targets(self, angles_deg: np.ndarray) -> None:
         """Targets (19,) float degrees, clipped to the joint limits."""
         angles = np.asarray(angles_deg, dtype=np.float64)
         if angles.shape != (len(MOTOR_NAMES),) or not np.all(np.isfinite(angles)):
             raise ValueError(f"servo targets must be 19 finite angles in degrees, got shape {angles.shape}")
-        self.target_deg = np.clip(angles, LIMITS_DEG[:, 0], LIMITS_DEG[:, 1])
+        self._targets = np.clip(angles, LIMITS_DEG[:, 0], LIMITS_DEG[:, 1]).tolist()
 
     def stick(self, index: int) -> None:
         """Freeze servo `index` at its present angle."""
-        self.stuck[index] = True
+        self._stuck[index] = True
 
-    def step(self, dt: float, torque_Nm: np.ndarray) -> None:
+    def step(self, dt: float, torque_Nm: list[float] | np.ndarray) -> None:
         """Advance by dt seconds; torque_Nm (19,) is the torque each servo last exerted."""
         spec = self.spec
-        wanted = spec.gain_per_s * (self.target_deg - self.angle_deg)
-        # Torque helping the motion does not slow the servo; torque against it does.
-        against = np.where(np.sign(wanted) == np.sign(torque_Nm), np.abs(torque_Nm), 0.0)
-        limit = spec.speed_deg_s * np.minimum(np.maximum(1.0 - against / spec.stall_torque_Nm, 0.05), 1.0)
-        velocity = np.minimum(np.maximum(wanted, -limit), limit)
-        # A load beyond the holding torque turns the joint the load's way.
-        overload = np.abs(torque_Nm) - spec.holding_torque_Nm
-        backdrive = np.minimum(spec.backdrive_deg_s_per_Nm * overload, spec.speed_deg_s)
-        velocity = np.where(overload > 0, -np.sign(torque_Nm) * backdrive, velocity)
-        velocity[self.stuck] = 0.0
-        self.velocity_deg_s = velocity
-        self.angle_deg = np.minimum(np.maximum(self.angle_deg + velocity * dt, _LOW), _HIGH)
+        gain, top, stall, hold = spec.gain_per_s, spec.speed_deg_s, spec.stall_torque_Nm, spec.holding_torque_Nm
+        torque = torque_Nm.tolist() if isinstance(torque_Nm, np.ndarray) else torque_Nm
+        velocities, angles = [], []
+        for target, angle, t, stuck, low, high in zip(self._targets, self.angles, torque, self._stuck, _LOW, _HIGH):
+            wanted = gain * (target - angle)
+            # Torque helping the motion does not slow the servo; torque against it does.
+            sign_t = (t > 0) - (t < 0)
+            against = abs(t) if (wanted > 0) - (wanted < 0) == sign_t else 0.0
+            share = 1.0 - against / stall
+            share = share if share > 0.05 else 0.05
+            limit = top * (share if share < 1.0 else 1.0)
+            velocity = wanted if wanted > -limit else -limit
+            velocity = velocity if velocity < limit else limit
+            # A load beyond the holding torque turns the joint the load's way.
+            overload = abs(t) - hold
+            if overload > 0:
+                backdrive = spec.backdrive_deg_s_per_Nm * overload
+                velocity = -float(sign_t) * (backdrive if backdrive < top else top)
+            if stuck:
+                velocity = 0.0
+            velocities.append(velocity)
+            angle = angle + velocity * dt
+            angle = angle if angle > low else low
+            angles.append(angle if angle < high else high)
+        self.velocities, self.angles = velocities, angles
 
     def current_A(self, torque_Nm: np.ndarray) -> np.ndarray:
         """Current (19,) float A each servo draws at torque_Nm (19,) and its present speed."""
         spec = self.spec
-        load = np.minimum(np.abs(torque_Nm) / spec.stall_torque_Nm, 1.0)
+        load = np.minimum(np.abs(np.asarray(torque_Nm)) / spec.stall_torque_Nm, 1.0)
         load[self.stuck] = 1.0
         return spec.stall_current_A * load + spec.no_load_current_A * np.abs(self.velocity_deg_s) / spec.speed_deg_s
