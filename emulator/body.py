@@ -244,20 +244,19 @@ class Robot:
             raise BodyError(f"time step must be a positive number of seconds, got {dt!r}")
         n = max(1, math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
         sub = dt / n
-        force_sum = np.zeros(6)
-        touch = np.zeros(6, dtype=int)
+        force_sum = [0.0] * 6
+        touch = [0] * 6
         for _ in range(n):
             self._substep(sub)
-            load = np.array(self._load)
-            force_sum += load
-            touch += load > ON_GROUND_N
+            force_sum = [f + load for f, load in zip(force_sum, self._load)]
+            touch = [k + (load > ON_GROUND_N) for k, load in zip(touch, self._load)]
         self._t += dt
         x = self._torso.position.x - self._x0
         self._history.append((self._t, x))
         while len(self._history) > 2 and self._t - self._history[1][0] >= SPEED_WINDOW_S:
             self._history.popleft()
         self._ground.ensure(self._torso.position.x - 1.0, self._torso.position.x + 1.0)
-        self._state = self._make_state(force_sum / n, touch > n // 2)
+        self._state = self._make_state(np.array(force_sum) / n, np.array(touch) > n // 2)
 
     @property
     def state(self) -> BodyState:
