@@ -213,7 +213,8 @@ def _summary_section(data: bytes) -> list[McapRecord] | None:
             break
         if opcode in _SUMMARY:
             try:
-                records.append(_SUMMARY[opcode].read(ReadDataStream(io.BytesIO(data[offset + _RECORD_HEAD.size : end]))))
+                body = data[offset + _RECORD_HEAD.size : end]
+                records.append(_SUMMARY[opcode].read(ReadDataStream(io.BytesIO(body))))
             except _BAD_DATA:
                 pass
         offset = end
@@ -292,7 +293,8 @@ def read_capture(path: str | Path) -> Capture:
     _recover(data, walk)
     messages, schemas, channels, metadata = _decode(walk)
     topics = {
-        ch.topic: (schemas[ch.schema_id].name if ch.schema_id in schemas else "", _schema_dict(schemas.get(ch.schema_id)))
+        ch.topic: (schemas[ch.schema_id].name if ch.schema_id in schemas else "",
+                   _schema_dict(schemas.get(ch.schema_id)))
         for ch in channels.values()
     }
     return Capture(

@@ -45,7 +45,8 @@ CHUNK_BYTES = 4 * 1024 * 1024
 #: The mcap Writer never closes a chunk on its own: the recorder does, so each chunk
 #: can start with the schema and channel records.
 _NEVER = 1 << 62
-#: Chunk compression: zstd level 3 (the zstandard default) shrinks a run's capture about 6×.
+#: Chunk compression: zstd level 3 (the zstandard default); 2.6× smaller on a fig12a bench capture
+#: with 1 s chunks (benchmarks/RESULTS-capture.md).
 COMPRESSION = CompressionType.ZSTD
 #: errno values that mean "no room for the capture".
 _FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
@@ -269,8 +270,10 @@ class Recorder:
     def _add_topic(self, topic: str, schema_name: str, schema: bytes) -> int:
         schema_id = self._writer.register_schema(schema_name, "jsonschema", schema)
         channel_id = self._writer.register_channel(topic, "json", schema_id)
-        self._definitions += [Schema(id=schema_id, name=schema_name, encoding="jsonschema", data=schema),
-                              Channel(id=channel_id, topic=topic, message_encoding="json", schema_id=schema_id, metadata={})]
+        self._definitions += [
+            Schema(id=schema_id, name=schema_name, encoding="jsonschema", data=schema),
+            Channel(id=channel_id, topic=topic, message_encoding="json", schema_id=schema_id, metadata={}),
+        ]
         return channel_id
 
     def _flush(self) -> None:
