@@ -101,8 +101,9 @@ def test_lockstep_runs_are_repeatable(trained, tmp_path):
         finally:
             board.close()
         cap = read_capture(capture)
+        t0 = cap.topic("/control/commands")[0].log_time_ns  # log times count from the run's wall-clock start
         outputs.append(
-            [(m.topic, m.log_time_ns, m.message) for m in cap
+            [(m.topic, m.log_time_ns - t0, m.message) for m in cap
              if m.topic in ("/control/commands", "/gait/decision", "/mboard/tx")]
         )
     assert outputs[0] == outputs[1]
