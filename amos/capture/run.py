@@ -13,7 +13,8 @@ standing) and the current as 0 A. ``measured`` says which steps had a
 reading. ``c`` repeats the last commanded value (nan before the first).
 The emulator's truth (/emulator/truth, or rows passed in) is aligned to the
 stack's steps by its motor-frame count: stack step s is followed by the
-truth row that first counts s + 1 frames (``frames``, else ``step``).
+last truth row that counts s + 1 frames (``frames``, else ``step``); x_m
+is the body position there, interpolated over counts no row has.
 
 What the file does not hold is in ``losses``: bytes and messages cut off,
 unreadable chunks, unreadable messages, and the steps without any record
