@@ -87,6 +87,12 @@ class PtyBoard:
             self._stop.set()
             os.close(self.master)
 
+    def settle(self, frames: int, timeout_s: float = 10.0) -> None:
+        """Wait until this board thread has read ``frames`` motor frames (or the timeout)."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.frames) < frames and time.monotonic() < deadline:
+            time.sleep(0.01)
+
     def close(self) -> None:
         self._stop.set()
         for fd in (self._slave, self.master):
@@ -115,6 +121,7 @@ def test_lockstep_run_without_camera_walks_with_the_default_gait(board, tmp_path
     summary = run_stack(RunConfig(port=b.path, clock="lockstep", duration_s=1.0, record=capture, scenario="plain"))
     assert summary.exit_code == EXIT_OK and summary.steps == 27 and summary.c == 0.19
     assert summary.gait == "tripod" and summary.link["replies"] == 27 and summary.link_failures == 0
+    b.settle(28)  # the last frame may still be in the pty when run_stack returns
     assert len(b.frames) == 28  # 27 steps + the standing posture at the end
     assert b.frames[-1] == encode_motors(standing_posture())
     cap = read_capture(capture)
