@@ -169,7 +169,10 @@ class ProcessClassifier:
         return self._child.process
 
     def _start(self) -> _Child:
-        child = _Child(self._model_path, self._start_timeout_s, self._on_start)
+        try:
+            child = _Child(self._model_path, self._start_timeout_s, self._on_start)
+        except OSError as exc:
+            raise VisionError(f"cannot start the classifier process: {exc}") from exc
         if child.hello.get("ready") is not True:
             reason = child.hello.get("error") or child.cause()
             child.close()
