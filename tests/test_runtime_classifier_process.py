@@ -7,13 +7,14 @@ import signal
 import cv2
 import numpy as np
 import pytest
-from test_runtime_vision import _folder, pty_board, trained, vision
 
 from amos.capture import read_capture
 from amos.runtime import EXIT_OK, RunConfig, run_stack
 from amos.runtime.classifier import ProcessClassifier
 from amos.runtime.classifier_process import ClassifierDied, FrameDropped
 from amos.runtime.vision_server import MAX_FRAME_BYTES
+
+from test_runtime_vision import _folder, pty_board, trained, vision  # noqa: F401 - shared fixtures
 
 
 @pytest.fixture
