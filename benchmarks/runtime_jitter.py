@@ -5,7 +5,10 @@ emulator camera's MJPEG stream classified by a SURF model file in the
 classifier child process, the realtime-floor scenario's setting (the floor,
 images 0.8:1.0). Cases: every measure off, all on, and all on but one.
 Cases are interleaved and repeated, since the machine is shared; the output
-is one JSON line per run and, at the end, the medians per case.
+is one JSON line per run and, at the end, the medians per case. The
+emulator runs SCHED_FIFO priority 10 where permitted, as `amos-hil run` starts
+it for this scenario, so that a late board does not pass for loop jitter;
+the stack runs with normal scheduling (no ``--rt-priority``).
 
     PYTHONPATH=. .venv/bin/python benchmarks/runtime_jitter.py --duration 20 --repeat 3
 """
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -49,11 +53,18 @@ def load_average() -> float:
     return float(Path("/proc/loadavg").read_text().split()[0])
 
 
+def _emulator_priority() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except OSError:
+        pass
+
+
 def start_emulator(tmp: Path) -> tuple[subprocess.Popen, dict[str, str]]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "emulator", "--link", str(tmp / "tty"), "--mode", "realtime", "--terrain", "floor",
          "--seed", "4", "--camera-port", "0", "--images", str(TERRAIN), "--image-range", "0.8:1"],
-        stdout=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, text=True, preexec_fn=_emulator_priority,
     )
     lines = {}
     for line in proc.stdout:
@@ -76,6 +87,8 @@ def run_case(tmp: Path, model: Path, duration_s: float, tuning: LoopTuning) -> d
         proc.wait(10)
     t = summary.timing or {}
     return {
+        "exit_code": summary.exit_code,
+        "steps": summary.steps,
         "period_median_ms": t.get("period_median_ms"),
         "jitter_p99_ms": t.get("period_p99_abs_jitter_ms"),
         "jitter_max_ms": t.get("period_max_abs_jitter_ms"),
