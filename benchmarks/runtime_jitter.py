@@ -37,6 +37,7 @@ CASES = {
     "all but gc": LoopTuning(gc=False),
     "all but nice": LoopTuning(classifier_nice=0),
     "all but split cores": LoopTuning(split_cores=False),
+    "all but worker off the loop's core": LoopTuning(worker_off_loop_core=False),
 }
 
 

@@ -102,6 +102,11 @@ class VisionWorker:
     def start(self) -> None:
         self._thread.start()
 
+    @property
+    def native_id(self) -> int | None:
+        """The worker thread's OS id once started (for its CPU affinity)."""
+        return self._thread.native_id
+
     def request(self, step: int, log_time_ns: int) -> None:
         """Ask for one frame and its classification (on-request mode)."""
         self._requests.put((step, log_time_ns))

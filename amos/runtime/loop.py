@@ -52,7 +52,14 @@ from amos.runtime.config import (
 )
 from amos.runtime.recording import MAX_WARNINGS, RunRecorder
 from amos.runtime.safety import LinkWatchdog, standing_posture
-from amos.runtime.sched import LoopTuning, classifier_placement, collector_out_of_loop, loop_cores, loop_scheduling
+from amos.runtime.sched import (
+    LoopTuning,
+    classifier_placement,
+    collector_out_of_loop,
+    loop_cores,
+    loop_scheduling,
+    move_off_loop_core,
+)
 from amos.runtime.signals import signal_of
 from amos.runtime.vision_feed import VisionFeed
 
@@ -243,7 +250,7 @@ def stand(parts: RunParts, steps: int) -> None:
     rec.flush_bytes()
 
 
-def _start_vision(parts: RunParts, classifier: Classifier | None) -> VisionWorker:
+def _start_vision(parts: RunParts, classifier: Classifier | None, tuning: LoopTuning) -> VisionWorker:
     clock, rec = parts.clock, parts.rec
     worker = VisionWorker(
         open_camera(parts.config.camera),
@@ -254,6 +261,8 @@ def _start_vision(parts: RunParts, classifier: Classifier | None) -> VisionWorke
     )
     parts.vision.worker = worker
     worker.start()
+    if not clock.lockstep:
+        move_off_loop_core(tuning, worker.native_id)
     parts.vision.tally.last_result = time.perf_counter()
     return worker
 
@@ -346,7 +355,7 @@ def run_stack(
         for problem in problems:
             parts.rec.event("run", "warning", problem)
         if config.camera is not None:
-            stack.callback(_start_vision(parts, classifier).stop)
+            stack.callback(_start_vision(parts, classifier, tuning).stop)
         loop_started = time.perf_counter()
         steps = 0
         try:

@@ -65,12 +65,15 @@ class LoopTuning:
     gc: collector frozen and off during the loop, young objects collected in
     idle time. classifier_nice: niceness added to the classifier process (0 =
     off). split_cores: the loop's thread on one core, the classifier process
-    on the others (only where there are two or more).
+    on the others (only where there are two or more); worker_off_loop_core:
+    with split_cores, the vision worker thread (frames in, JPEG out, pipe
+    writes) joins the classifier's cores instead of the loop's.
     """
 
     gc: bool = True
     classifier_nice: int = CLASSIFIER_NICE
     split_cores: bool = True
+    worker_off_loop_core: bool = True
 
 
 def _cores() -> tuple[int, set[int]]:
@@ -93,6 +96,16 @@ def classifier_placement(tuning: LoopTuning) -> Callable[[int], None]:
             log.info("could not place the classifier process %d: %s", pid, exc)
 
     return place
+
+
+def move_off_loop_core(tuning: LoopTuning, native_id: int | None) -> None:
+    """Move a helper thread (the vision worker) to the classifier's cores."""
+    _, others = _cores()
+    if tuning.split_cores and tuning.worker_off_loop_core and others and native_id is not None:
+        try:
+            os.sched_setaffinity(native_id, others)
+        except OSError as exc:
+            log.info("could not move thread %d off the loop's core: %s", native_id, exc)
 
 
 @contextlib.contextmanager
