@@ -1,14 +1,18 @@
 """Check a run against its scenario: gait per segment, transitions, energy, loop timing, outcome.
 
 Inputs are what the stack received and decided (``Observation``: decoded foot
-contacts and current per step, its gait decisions, its run summary) plus,
-where there is one, the emulator's ground truth of the body position (on the
-robot: none; segments then follow the stack's own switches and the
-scenario's lengths). ``evaluate`` returns every check with its reason.
+contacts and current per step, its gait decisions, its run summary) plus
+where the body was: the emulator's ground truth of its position, or on the
+robot the steps at which it crossed each boundary (``marks``: the operator,
+a light barrier, a motion-capture log). Boundaries never come from the
+stack's own decisions; with neither truth nor marks the segment and
+transition checks are "not checked" (``Check.passed`` None), never a pass or
+a fail. ``evaluate`` returns every check with its reason.
 
 Definitions:
 
-- a segment's span: the steps while the body is over it (truth x);
+- a segment's span: the steps while the body is over it (truth x, or from
+  its start mark to the next mark);
 - a transition: a gait switch of the stack (``/gait/decision`` with a new
   c). Its ``settle_cycles`` count from the switch (the classification that
   triggered it) to the first of two consecutive cycles of the new gait, in
@@ -23,7 +27,9 @@ Definitions:
 - a segment's observed gait: the majority label of its cycles once settled,
   i.e. after the transition into it settled and before the next switch;
 - energy per metre (paper eq. 1): Σ I·5 V·Δt over the span / distance walked
-  in it, with I the stack's decoded current.
+  in it, with I the stack's decoded current; with marks the distance is the
+  segment's length, so the last segment needs a mark at its end (a mark
+  after the last boundary) to be measured.
 """
 
 from __future__ import annotations
@@ -35,19 +41,20 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from amos.control import CONTROL_PERIOD_S
 from hil.analysis import (
     LEG_NAMES,
     UNKNOWN,
+    Cycle,
     GaitAnalysis,
     GaitRule,
     analyze,
     lift_offs,
-    settle_latency,
+    settled_cycle,
 )
 from hil.scenario import Scenario
 
 SUPPLY_V = 5.0
-CONTROL_PERIOD_S = 0.0372
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,8 @@ class Observation:
 
     foot: float (T, 6) decoded contacts (1 = ground); current_A: float (T,);
     x_m: float (T,) body position from the truth, or None on the robot.
+    marks: on the robot, the step at which the body crossed each boundary in
+    order (one more: the end of the last segment), or None without marks.
     decisions: (step, gait, c) of every /gait/decision, the start included.
     summary: the stack's RunSummary dict.
     """
@@ -66,12 +75,19 @@ class Observation:
     summary: dict[str, Any]
     x_m: np.ndarray | None = None
     period_s: float = CONTROL_PERIOD_S
+    marks: tuple[int, ...] | None = None
+
+
+#: Why segment and transition checks are not checked on a run without truth or marks.
+NO_BOUNDARIES = "not checked: no boundaries (no truth and no marks: give --marks FILE or mark at each boundary)"
 
 
 @dataclass(frozen=True)
 class Check:
+    """One check's result; ``passed`` None: not checked (``detail`` says why)."""
+
     name: str
-    passed: bool
+    passed: bool | None
     detail: str
 
 
@@ -126,11 +142,15 @@ class Evaluation:
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
+        return all(c.passed is not False for c in self.checks)
 
     @property
     def failures(self) -> list[Check]:
-        return [c for c in self.checks if not c.passed]
+        return [c for c in self.checks if c.passed is False]
+
+    @property
+    def not_checked(self) -> list[Check]:
+        return [c for c in self.checks if c.passed is None]
 
 
 def _round(v: Any) -> Any:
@@ -140,16 +160,23 @@ def _round(v: Any) -> Any:
 
 
 def outcome_of(summary: dict[str, Any]) -> str:
-    """The scenario outcome name (see hil.scenario.EXITS) of a run summary."""
-    code = summary.get("exit_code")
-    reason = str(summary.get("stop_reason", ""))
-    if code == 0:
-        return "ok"
-    if code == 2:
-        return "link-lost" if "link closed" in reason else "link-failures"
-    if code == 130:
-        return "interrupted"
-    return "error"
+    """The scenario outcome name (see hil.scenario.EXITS) of a run summary (its ``stop``).
+
+    A summary without ``stop`` (recorded before it existed) goes by its exit code alone.
+    """
+    from amos.capture import StopReason
+
+    try:
+        stop = StopReason(summary.get("stop"))
+    except ValueError:
+        return {0: "ok", 130: "interrupted"}.get(summary.get("exit_code"), "error")
+    return {
+        StopReason.COMPLETED: "ok",
+        StopReason.LINK_CLOSED: "link-lost",
+        StopReason.LINK_FAILURES: "link-failures",
+        StopReason.INTERRUPTED: "interrupted",
+        StopReason.SIGNAL: "interrupted",
+    }.get(stop, "error")
 
 
 def crossing_steps(x_m: np.ndarray, boundaries_m: Sequence[float]) -> list[int | None]:
@@ -161,13 +188,14 @@ def crossing_steps(x_m: np.ndarray, boundaries_m: Sequence[float]) -> list[int |
     return out
 
 
-def _energy(obs: Observation, a: int, b: int) -> tuple[float | None, float | None]:
+def _energy(obs: Observation, a: int, b: int, marked_m: float | None) -> tuple[float | None, float | None]:
+    """(distance, J/m) over steps [a, b): the truth's distance, else marked_m (a span between marks)."""
     if b - a < 2:
         return None, None
     joules = float(np.sum(obs.current_A[a:b]) * SUPPLY_V * obs.period_s)
-    if obs.x_m is None:
-        return None, joules
-    dist = float(obs.x_m[b - 1] - obs.x_m[a])
+    dist = float(obs.x_m[b - 1] - obs.x_m[a]) if obs.x_m is not None else marked_m
+    if dist is None:
+        return None, None
     return dist, (joules / dist if dist > 0.01 else None)
 
 
@@ -195,141 +223,276 @@ def _fault_start_s(scenario: Scenario) -> float:
     return min(times) if times else 0.0
 
 
-def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None) -> Evaluation:
-    """Every check of the scenario's expectations against the observation."""
-    rule = rule or GaitRule()
-    exp = scenario.expect
-    analysis = analyze(obs.foot, rule)
-    cycles = analysis.cycles
-    n = len(obs.foot)
-    checks: list[Check] = []
-    period = obs.period_s
-
-    # -- outcome -------------------------------------------------------------------------
-    outcome = outcome_of(obs.summary)
-    checks.append(Check("exit", outcome == exp.exit,
-                        f"expected {exp.exit}, got {outcome} ({obs.summary.get('stop_reason', '?')})"))
-
-    # -- segment spans -------------------------------------------------------------------
-    boundaries = scenario.boundaries_m()
-    starts_m = [0.0, *boundaries]
-    if obs.x_m is not None:
-        cross = crossing_steps(obs.x_m, boundaries)
-    else:  # the robot: segments follow the stack's switches
-        switch_steps = [s for s, _, _ in obs.decisions[1:]]
-        cross = [switch_steps[i] if i < len(switch_steps) else None for i in range(len(boundaries))]
-    seg_start: list[int | None] = [0, *cross]
-
-    # -- transitions ---------------------------------------------------------------------
-    transitions: list[Transition] = []
-    settle_step: dict[int, int] = {}  # segment index → step its gait settled
+def gait_switches(decisions: Sequence[tuple[int, str, float]]) -> list[tuple[int, str, str]]:
+    """(step, old gait, new gait) of every decision that changed c."""
     switches = []
-    prev_c = obs.decisions[0][2] if obs.decisions else None
-    prev_gait = obs.decisions[0][1] if obs.decisions else UNKNOWN
-    for step, gait, c in obs.decisions[1:]:
+    prev_c = decisions[0][2] if decisions else None
+    prev_gait = decisions[0][1] if decisions else UNKNOWN
+    for step, gait, c in decisions[1:]:
         if c != prev_c:
             switches.append((step, prev_gait, gait))
         prev_c, prev_gait = c, gait
-    for step, old, new in switches:
-        settle = settle_latency(cycles, step, new)
-        settled_at = settle_old = None
-        if settle is not None:
-            first = next(c for c in cycles if c.start >= step and c.start - step == round(settle * c.period_steps))
-            settled_at = first.start
-            before = [c.period_steps for c in cycles if c.stop <= step][-3:]
-            settle_old = (settled_at - step) / float(np.median(before)) if before else None
-        # the boundary this switch belongs to: the nearest crossing into a segment expecting `new`
-        cand = [
-            i for i in range(len(scenario.segments))
-            if scenario.segments[i].gait == new and seg_start[i] is not None
-        ]
-        seg = min(cand, key=lambda i: abs(seg_start[i] - step), default=None)
-        latency = None
-        if seg is not None and settled_at is not None:
-            p_new = next(c.period_steps for c in cycles if c.start == settled_at)
-            latency = (settled_at - seg_start[seg]) / p_new
-            settle_step.setdefault(seg, settled_at)
-        transitions.append(Transition(
-            at_s=step * period, from_gait=old, to_gait=new, latency_cycles=latency,
-            settle_cycles=settle, boundary_m=starts_m[seg] if seg is not None else None,
-            settle_cycles_old=settle_old,
-        ))
-        if seg:  # the first segment has no boundary: the start-up is checked by its gait alone
-            ok = latency is not None and latency <= exp.max_transition_cycles
-            checks.append(Check(
-                f"transition {old}→{new} at {starts_m[seg]:g} m", ok,
-                f"settled {latency:.2f} cycles after the body crossed (limit {exp.max_transition_cycles:g})"
-                if latency is not None else f"{new} never settled after the switch at {step * period:.1f} s",
-            ))
-    if exp.switches is not None:
-        checks.append(Check("switches", len(switches) == exp.switches,
-                            f"expected {exp.switches} gait switch(es), got {len(switches)}"))
+    return switches
 
-    # -- segments ------------------------------------------------------------------------
-    segments: list[SegmentResult] = []
-    switch_steps = [s for s, _, _ in switches]
-    for i, seg in enumerate(scenario.segments):
-        a = seg_start[i]
-        b = next((s for s in seg_start[i + 1:] if s is not None), n) if a is not None else None
-        if a is None or b is None or b <= a:
-            segments.append(SegmentResult(seg.terrain, seg.gait, "not reached", None, None, None, None, None, 0))
+
+def segment_starts(scenario: Scenario, obs: Observation) -> list[int | None] | None:
+    """The step each segment starts at (the first: 0; None: never reached), from the truth or the
+    marks; then one more, the step the last segment ends at (None: the run ended on it).
+    None without truth or marks."""
+    boundaries = scenario.boundaries_m()
+    if obs.x_m is not None:
+        return [0, *crossing_steps(obs.x_m, boundaries), None]
+    if obs.marks is None:
+        return None
+    marks = list(obs.marks[: len(boundaries) + 1])
+    return [0, *marks, *[None] * (len(boundaries) + 1 - len(marks))]
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What every check reads: the scenario, the observation, its analysis and segment starts."""
+
+    scenario: Scenario
+    obs: Observation
+    analysis: GaitAnalysis
+    #: segment starts and the last segment's end (see segment_starts); None: no boundaries
+    seg_start: list[int | None] | None
+    switches: list[tuple[int, str, str]]
+
+    @property
+    def starts_m(self) -> list[float]:
+        return [0.0, *self.scenario.boundaries_m()]
+
+
+def check_exit(ctx: _Context, outcome: str) -> Check:
+    exp = ctx.scenario.expect
+    return Check("exit", outcome == exp.exit,
+                 f"expected {exp.exit}, got {outcome} ({ctx.obs.summary.get('stop_reason', '?')})")
+
+
+def _boundary_of(ctx: _Context, step: int, new: str) -> int | None:
+    """The segment a switch into `new` belongs to: the nearest crossing into a segment expecting it."""
+    segs = ctx.scenario.segments
+    if ctx.seg_start is None:
+        return None
+    cand = [i for i in range(len(segs)) if segs[i].gait == new and ctx.seg_start[i] is not None]
+    return min(cand, key=lambda i: abs(ctx.seg_start[i] - step), default=None)
+
+
+def transition_of(ctx: _Context, step: int, old: str, new: str) -> tuple[Transition, int | None, Cycle | None]:
+    """One gait switch measured: (the transition, its segment, the cycle the new gait settled at)."""
+    cycles = ctx.analysis.cycles
+    settled = settled_cycle(cycles, step, new)
+    settle = settle_old = None
+    if settled is not None:
+        settle = (settled.start - step) / settled.period_steps
+        before = [c.period_steps for c in cycles if c.stop <= step][-3:]
+        settle_old = (settled.start - step) / float(np.median(before)) if before else None
+    seg = _boundary_of(ctx, step, new)
+    latency = None
+    if seg is not None and settled is not None:
+        latency = (settled.start - ctx.seg_start[seg]) / settled.period_steps
+    period = ctx.obs.period_s
+    return Transition(
+        at_s=step * period, from_gait=old, to_gait=new, latency_cycles=latency, settle_cycles=settle,
+        boundary_m=ctx.starts_m[seg] if seg is not None else None, settle_cycles_old=settle_old,
+    ), seg, settled
+
+
+def check_transition(ctx: _Context, t: Transition, seg: int) -> Check:
+    """A switch at a boundary settles within max_transition_cycles of the body crossing it."""
+    limit = ctx.scenario.expect.max_transition_cycles
+    ok = t.latency_cycles is not None and t.latency_cycles <= limit
+    return Check(
+        f"transition {t.from_gait}→{t.to_gait} at {ctx.starts_m[seg]:g} m", ok,
+        f"settled {t.latency_cycles:.2f} cycles after the body crossed (limit {limit:g})"
+        if t.latency_cycles is not None else f"{t.to_gait} never settled after the switch at {t.at_s:.1f} s",
+    )
+
+
+def check_switches(ctx: _Context) -> Check | None:
+    expected = ctx.scenario.expect.switches
+    if expected is None:
+        return None
+    got = len(ctx.switches)
+    return Check("switches", got == expected, f"expected {expected} gait switch(es), got {got}")
+
+
+def _transitions(ctx: _Context) -> tuple[list[Transition], dict[int, int], list[Check]]:
+    """Every switch measured, the step each segment's gait settled at, and the boundary checks."""
+    transitions: list[Transition] = []
+    settle_step: dict[int, int] = {}  # segment index → step its gait settled
+    checks: list[Check] = []
+    for step, old, new in ctx.switches:
+        t, seg, settled = transition_of(ctx, step, old, new)
+        transitions.append(t)
+        if seg is not None and settled is not None:
+            settle_step.setdefault(seg, settled.start)
+        if seg is not None and seg > 0:  # the first segment has no boundary: the start is checked by its gait
+            checks.append(check_transition(ctx, t, seg))
+    if ctx.seg_start is None:
+        checks += [Check(f"transition at {b:g} m", None, NO_BOUNDARIES) for b in ctx.scenario.boundaries_m()]
+    return transitions, settle_step, checks
+
+
+def _span(ctx: _Context, i: int) -> tuple[int, int, bool] | None:
+    """Segment i's steps [a, b) and whether b is where the body left it (not the end of the run);
+    None when the robot never reached it."""
+    a = ctx.seg_start[i]
+    if a is None:
+        return None
+    b = next((s for s in ctx.seg_start[i + 1:] if s is not None), None)
+    n = len(ctx.obs.foot)
+    b, left = (b, True) if b is not None and b <= n else (n, False)
+    return (a, b, left) if b > a else None
+
+
+def _start_settle(ctx: _Context, gait: str) -> int | None:
+    # the start is a transition too: the delay lines fill (82 steps) before the gait shows
+    settled = settled_cycle(ctx.analysis.cycles, 0, gait)
+    return None if settled is None else settled.start
+
+
+def measure_segment(ctx: _Context, i: int, span: tuple[int, int, bool], settled_at: int | None
+                    ) -> tuple[SegmentResult, Counter]:
+    """Segment i's observed gait (over its settled cycles), duty factor and energy."""
+    seg = ctx.scenario.segments[i]
+    a, b, left = span
+    lo = max(a, settled_at if settled_at is not None else a)
+    hi = min([b, *[s for s, _, _ in ctx.switches if s > lo]])
+    inside = [c for c in ctx.analysis.cycles if lo <= c.start and c.stop <= hi]
+    counts = Counter(c.gait for c in inside)
+    observed = counts.most_common(1)[0][0] if inside else UNKNOWN
+    steps = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
+    duty = float(ctx.analysis.contact[steps].mean()) if steps.size else None
+    dist, e_per_m = _energy(ctx.obs, a, b, seg.length_m if left else None)
+    period = ctx.obs.period_s
+    return SegmentResult(seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist,
+                         len(inside)), counts
+
+
+def check_segment_gait(ctx: _Context, i: int, result: SegmentResult, counts: Counter) -> Check:
+    need = ctx.scenario.expect.min_cycles
+    ok = result.observed_gait == result.expected_gait and result.settled_cycles >= need
+    return Check(
+        f"segment {i} {result.terrain} gait", ok,
+        f"expected {result.expected_gait}, observed {result.observed_gait} over {result.settled_cycles} "
+        f"settled cycle(s) ({dict(counts)}; need ≥ {need})",
+    )
+
+
+def check_segment_energy(ctx: _Context, i: int, result: SegmentResult) -> Check:
+    lo_e, hi_e = ctx.scenario.segments[i].energy_J_per_m
+    e = result.energy_J_per_m
+    name = f"segment {i} {result.terrain} energy"
+    if e is None and ctx.obs.x_m is None and result.distance_m is None:
+        return Check(name, None, "not checked: the run ended on this segment (no mark where the body left it)")
+    return Check(
+        name, e is not None and lo_e <= e <= hi_e,
+        f"{e:.1f} J/m, bounds [{lo_e:g}, {hi_e:g}]" if e is not None else "no distance walked to divide by",
+    )
+
+
+def _unbounded_segments(ctx: _Context) -> tuple[list[SegmentResult], list[Check]]:
+    """Without boundaries: every segment, and each of its checks, not checked."""
+    results, checks = [], []
+    for i, seg in enumerate(ctx.scenario.segments):
+        results.append(SegmentResult(seg.terrain, seg.gait, "not checked", None, None, None, None, None, 0))
+        if seg.gait is not None:
+            checks.append(Check(f"segment {i} {seg.terrain} gait", None, NO_BOUNDARIES))
+        if seg.energy_J_per_m is not None:
+            checks.append(Check(f"segment {i} {seg.terrain} energy", None, NO_BOUNDARIES))
+    return results, checks
+
+
+def _segments(ctx: _Context, settle_step: dict[int, int]) -> tuple[list[SegmentResult], list[Check]]:
+    if ctx.seg_start is None:
+        return _unbounded_segments(ctx)
+    results: list[SegmentResult] = []
+    checks: list[Check] = []
+    for i, seg in enumerate(ctx.scenario.segments):
+        span = _span(ctx, i)
+        if span is None:
+            results.append(SegmentResult(seg.terrain, seg.gait, "not reached", None, None, None, None, None, 0))
             if seg.gait is not None:
                 checks.append(Check(f"segment {i} {seg.terrain}", False, "the robot never reached it"))
             continue
-        if i == 0 and i not in settle_step and seg.gait is not None:
-            # the start is a transition too: the delay lines fill (82 steps) before the gait shows
-            start_settle = settle_latency(cycles, 0, seg.gait)
-            if start_settle is not None:
-                settle_step[0] = next(c.start for c in cycles if c.start == round(start_settle * c.period_steps))
-        lo = max(a, settle_step.get(i, a))
-        hi = min([b, *[s for s in switch_steps if s > lo]])
-        inside = [c for c in cycles if lo <= c.start and c.stop <= hi]
-        counts = Counter(c.gait for c in inside)
-        observed = counts.most_common(1)[0][0] if inside else UNKNOWN
-        span = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
-        duty = float(analysis.contact[span].mean()) if span.size else None
-        dist, e_per_m = _energy(obs, a, b)
-        segments.append(SegmentResult(
-            seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist, len(inside)))
+        settled_at = settle_step.get(i)
+        if i == 0 and settled_at is None and seg.gait is not None:
+            settled_at = _start_settle(ctx, seg.gait)
+        result, counts = measure_segment(ctx, i, span, settled_at)
+        results.append(result)
         if seg.gait is not None:
-            ok = observed == seg.gait and len(inside) >= exp.min_cycles
-            checks.append(Check(
-                f"segment {i} {seg.terrain} gait", ok,
-                f"expected {seg.gait}, observed {observed} over {len(inside)} settled cycle(s) "
-                f"({dict(counts)}; need ≥ {exp.min_cycles})",
-            ))
+            checks.append(check_segment_gait(ctx, i, result, counts))
         if seg.energy_J_per_m is not None:
-            lo_e, hi_e = seg.energy_J_per_m
-            ok = e_per_m is not None and lo_e <= e_per_m <= hi_e
-            checks.append(Check(
-                f"segment {i} {seg.terrain} energy", ok,
-                f"{e_per_m:.1f} J/m, bounds [{lo_e:g}, {hi_e:g}]" if e_per_m is not None
-                else "no distance walked to divide by",
-            ))
+            checks.append(check_segment_energy(ctx, i, result))
+    return results, checks
 
-    # -- distance, link, stuck legs, loop ---------------------------------------------------
-    if exp.min_distance_m is not None:
-        walked = float(obs.x_m[-1] - obs.x_m[0]) if obs.x_m is not None and len(obs.x_m) else None
-        checks.append(Check("distance", walked is not None and walked >= exp.min_distance_m,
-                            f"walked {walked if walked is None else round(walked, 3)} m, need ≥ {exp.min_distance_m:g}"))
-    if exp.link_failures is not None:
-        lo_f, hi_f = exp.link_failures
-        got = int(obs.summary.get("link_failures", 0))
-        checks.append(Check("link failures", lo_f <= got <= hi_f, f"{got} failed exchange(s), bounds [{lo_f:g}, {hi_f:g}]"))
-    if exp.stuck_legs is not None:
-        from_step = int(math.ceil(_fault_start_s(scenario) / period)) + 90  # the delay line's worth
-        got_legs = _stuck_legs(analysis, from_step)
-        checks.append(Check("stuck legs", got_legs == exp.stuck_legs,
-                            f"expected {list(exp.stuck_legs)} to stop stepping, got {list(got_legs)}"))
-    timing = obs.summary.get("timing") or {}
-    loop = {"period_ms": timing.get("period_median_ms"), "jitter_p99_ms": timing.get("period_p99_abs_jitter_ms")}
-    if exp.loop_period_ms is not None:
-        lo_p, hi_p = exp.loop_period_ms
-        got = loop["period_ms"]
-        checks.append(Check("loop period", got is not None and lo_p <= got <= hi_p,
-                            f"median {got} ms, bounds [{lo_p:g}, {hi_p:g}]"))
-    if exp.loop_jitter_p99_ms is not None:
-        got = loop["jitter_p99_ms"]
-        checks.append(Check("loop jitter", got is not None and got <= exp.loop_jitter_p99_ms,
-                            f"p99 {got} ms, limit {exp.loop_jitter_p99_ms:g}"))
-    return Evaluation(tuple(checks), tuple(segments), tuple(transitions), loop, outcome, analysis, tuple(cross))
+
+def check_distance(ctx: _Context) -> Check | None:
+    need = ctx.scenario.expect.min_distance_m
+    if need is None:
+        return None
+    x = ctx.obs.x_m
+    walked = float(x[-1] - x[0]) if x is not None and len(x) else None
+    return Check("distance", walked is not None and walked >= need,
+                 f"walked {walked if walked is None else round(walked, 3)} m, need ≥ {need:g}")
+
+
+def check_link_failures(ctx: _Context) -> Check | None:
+    bounds = ctx.scenario.expect.link_failures
+    if bounds is None:
+        return None
+    lo_f, hi_f = bounds
+    got = int(ctx.obs.summary.get("link_failures", 0))
+    return Check("link failures", lo_f <= got <= hi_f, f"{got} failed exchange(s), bounds [{lo_f:g}, {hi_f:g}]")
+
+
+def check_stuck_legs(ctx: _Context) -> Check | None:
+    expected = ctx.scenario.expect.stuck_legs
+    if expected is None:
+        return None
+    from_step = int(math.ceil(_fault_start_s(ctx.scenario) / ctx.obs.period_s)) + 90  # the delay line's worth
+    got = _stuck_legs(ctx.analysis, from_step)
+    return Check("stuck legs", got == expected, f"expected {list(expected)} to stop stepping, got {list(got)}")
+
+
+def loop_timing(summary: dict[str, Any]) -> dict[str, float | None]:
+    """The loop's median period and p99 jitter (ms) from the run summary."""
+    timing = summary.get("timing") or {}
+    return {"period_ms": timing.get("period_median_ms"), "jitter_p99_ms": timing.get("period_p99_abs_jitter_ms")}
+
+
+def check_loop_period(ctx: _Context, loop: dict[str, float | None]) -> Check | None:
+    bounds = ctx.scenario.expect.loop_period_ms
+    if bounds is None:
+        return None
+    lo_p, hi_p = bounds
+    got = loop["period_ms"]
+    return Check("loop period", got is not None and lo_p <= got <= hi_p, f"median {got} ms, bounds [{lo_p:g}, {hi_p:g}]")
+
+
+def check_loop_jitter(ctx: _Context, loop: dict[str, float | None]) -> Check | None:
+    limit = ctx.scenario.expect.loop_jitter_p99_ms
+    if limit is None:
+        return None
+    got = loop["jitter_p99_ms"]
+    return Check("loop jitter", got is not None and got <= limit, f"p99 {got} ms, limit {limit:g}")
+
+
+def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None) -> Evaluation:
+    """Every check of the scenario's expectations against the observation."""
+    ctx = _Context(scenario, obs, analyze(obs.foot, rule or GaitRule()), segment_starts(scenario, obs),
+                   gait_switches(obs.decisions))
+    outcome = outcome_of(obs.summary)
+    transitions, settle_step, transition_checks = _transitions(ctx)
+    segments, segment_checks = _segments(ctx, settle_step)
+    loop = loop_timing(obs.summary)
+    checks = [
+        check_exit(ctx, outcome), *transition_checks, check_switches(ctx), *segment_checks,
+        check_distance(ctx), check_link_failures(ctx), check_stuck_legs(ctx),
+        check_loop_period(ctx, loop), check_loop_jitter(ctx, loop),
+    ]
+    crossings = tuple(ctx.seg_start[1:-1]) if ctx.seg_start is not None else ()
+    return Evaluation(tuple(c for c in checks if c is not None), tuple(segments), tuple(transitions), loop,
+                      outcome, ctx.analysis, crossings)

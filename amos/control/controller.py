@@ -34,6 +34,10 @@ from amos.control.network import (
     VelocityRegulatingNetwork,
 )
 
+#: Control input c of a new controller: the tripod gait (the paper's c for stiff ground).
+DEFAULT_C = 0.19
+#: PSN input I of a new controller (1 normal; 0 swaps the PSN outputs).
+DEFAULT_PSN_INPUT = 1.0
 #: Backbone joint pre-motor value (constant).
 BJ_PREMOTOR = -0.05
 #: Delay line lengths of the reference (steps): tau and tauL.
@@ -42,12 +46,13 @@ TAU_L = 48
 
 # Per leg, in LEG_NAMES order (R0 R1 R2 L0 L1 L2): TC delay, CTr delay, FTi delay.
 _TC_DELAY = (2 * TAU, TAU, 0, TAU_L + 2 * TAU, TAU_L + TAU, TAU_L)
-_CTR_DELAY = (34, 17, 0, 82, 65, 48)
+#: CTr delay of each leg in steps (reference controller), LEG_NAMES order.
+CTR_DELAY_STEPS: tuple[int, ...] = (34, 17, 0, 82, 65, 48)
 _FTI_DELAY = (32, 15, 0, 80, 63, 48)
 #: Middle-leg FTi gain; front/hind gains are ∓1.5·(−I_side), see Controller.
 FTI_MIDDLE_GAIN = -1.2
 FTI_FRONT_HIND_GAIN = 1.5
-_RING = max(_CTR_DELAY + _TC_DELAY + _FTI_DELAY) + 2  # +1 for the CTr rule's previous value
+_RING = max(CTR_DELAY_STEPS + _TC_DELAY + _FTI_DELAY) + 2  # +1 for the CTr rule's previous value
 
 
 class Walk(enum.Enum):
@@ -152,7 +157,7 @@ class Controller:
     where a leg's CTr command starts to rise (see ``lift_onsets``).
     """
 
-    def __init__(self, c: float = 0.19, walk: Walk = Walk.FORWARD, psn_input: float = 1.0) -> None:
+    def __init__(self, c: float = DEFAULT_C, walk: Walk = Walk.FORWARD, psn_input: float = DEFAULT_PSN_INPUT) -> None:
         self.c = c
         self.walk = walk
         self.psn_input = psn_input
@@ -233,7 +238,7 @@ class Controller:
             tl_line.get(_TC_DELAY[4]),
             tl_line.get(_TC_DELAY[5]),
         ]
-        for d in _CTR_DELAY:
+        for d in CTR_DELAY_STEPS:
             now = cr_line.get(d)
             premotor.append(-1.0 if now < cr_line.get(d + 1) else now)
         g_right = FTI_FRONT_HIND_GAIN * -i_right

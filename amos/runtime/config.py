@@ -7,19 +7,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from amos.capture import StopReason
 from amos.control import Walk
+from amos.exit_codes import (EXIT_CAPTURE_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP,
+                             EXIT_SIGNAL_BASE)
 from amos.runtime.errors import RunError
 
 CLOCKS = ("realtime", "lockstep")
 
-#: Exit codes of ``amos run`` (and ``RunSummary.exit_code``).
-EXIT_OK = 0
-EXIT_SAFETY_STOP = 2
-#: The capture could not be written (e.g. the disk is full): the legs stood, the file so far is readable.
-EXIT_CAPTURE_FAILED = 4
-#: Stopped by a signal: 128 + its number (SIGHUP 129, SIGINT 130, SIGQUIT 131, SIGTERM 143).
-EXIT_SIGNAL_BASE = 128
-EXIT_INTERRUPTED = EXIT_SIGNAL_BASE + 2
+#: Exit codes of ``amos run`` (and ``RunSummary.exit_code``): amos.exit_codes.
+__all__ = ["CLOCKS", "EXIT_CAPTURE_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_SAFETY_STOP",
+           "EXIT_SIGNAL_BASE", "RunConfig", "RunSummary"]
 
 #: Upper limits of the run's settings: beyond them a value is a typo, and some
 #: (a timeout of 1e12 s) overflow the OS calls they reach.
@@ -91,8 +89,11 @@ def _check_range(flag: str, value: float, low: float, high: float, unit: str) ->
 class RunSummary:
     """What a run did and why it ended; ``to_dict`` is the ``--json`` output.
 
-    exit_code: 0 duration reached, 2 safety stop (link), 4 capture failed,
-    128 + N stopped by signal N (130 SIGINT); signal: that signal's name.
+    exit_code: 0 duration reached, 3 safety stop (link), 4 capture failed,
+    128 + N stopped by signal N (130 SIGINT); signal: that signal's name
+    (amos.exit_codes).
+    stop: why the run stopped (``StopReason``; "stop" in ``to_dict``);
+    stop_reason: the same in words, with detail.
     vision_dropped: frames dropped, by reason (camera, frame too large, bad
     frame, classifier died, classifier down, classifier error).
     classifier_deaths: each death of the classifier process with its cause
@@ -105,6 +106,7 @@ class RunSummary:
     """
 
     exit_code: int
+    stop: StopReason
     stop_reason: str
     clock: str
     steps: int
@@ -132,6 +134,7 @@ class RunSummary:
 
     def to_dict(self) -> dict[str, Any]:
         out = dict(self.__dict__)
+        out["stop"] = self.stop.value
         for name in ("gait_switches", "warnings", "classifier_deaths"):
             out[name] = list(out[name])
         out["vision_dropped"] = dict(self.vision_dropped)

@@ -11,7 +11,7 @@ opened pieces; the step number is the only thing the loop itself carries.
 
 Stops: the duration is reached (exit 0); ``stop`` is set, e.g. by a signal
 (128 + its number, 130 for SIGINT); the link fails — a closed port at once,
-timeouts or corrupt replies after ``max_link_failures`` in a row (2); the
+timeouts or corrupt replies after ``max_link_failures`` in a row (3); the
 capture cannot be written, e.g. the disk is full (4). Whatever the reason,
 one standing posture is sent if the port still takes it, then nothing more.
 Vision failures never stop the legs: the last gait is kept and reported.
@@ -29,16 +29,15 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 import amos
 from amos.camera import open_camera
-from amos.capture import CaptureError, Recorder
-from amos.control import CONTROL_PERIOD_S, MOTOR_NAMES, Controller, ControlOutput
+from amos.capture import CaptureError, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
+from amos.control import CONTROL_PERIOD_S, Controller
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
-from amos.mboard import MBoardError, MBoardLink, SensorReading
+from amos.mboard import MBoardError, MBoardLink
 from amos.runtime.classifier import Classifier, ProcessClassifier, VisionWorker
 from amos.runtime.clock import LockstepClock, RealtimeClock
 from amos.runtime.config import (
@@ -103,39 +102,12 @@ def run_metadata(config: RunConfig, table_source: str) -> dict[str, str]:
     return meta
 
 
-def _neurons(step: int, out: ControlOutput) -> dict[str, Any]:
-    return {
-        "step": step,
-        "c": out.c,
-        "walk": out.walk.name.lower(),
-        "cpg": out.cpg.tolist(),
-        "pcpg": out.pcpg.tolist(),
-        "psn": out.psn.tolist(),
-        "premotor": dataclasses.asdict(out.premotor),
-    }
-
-
-def _commands(step: int, out: ControlOutput) -> dict[str, Any]:
-    return {"step": step, "c": out.c, "commands": dict(zip(MOTOR_NAMES, out.commands.tolist()))}
-
-
-def _sensors(step: int, r: SensorReading) -> dict[str, Any]:
-    return {
-        "step": step,
-        "foot": r.foot.tolist(),
-        "ir": r.ir.tolist(),
-        "ultrasonic": r.ultrasonic.tolist(),
-        "ldr": r.ldr.tolist(),
-        "inclinometer": r.inclinometer.tolist(),
-        "current_A": float(r.current_A),
-    }
-
-
 @dataclass(frozen=True)
 class Stop:
-    """Why the loop ended: exit code, reason for the summary, the signal's name if one."""
+    """Why the loop ended: exit code, why (enum) and in words, the signal's name if one."""
 
     exit_code: int
+    stop: StopReason
     reason: str
     signal: str | None = None
 
@@ -159,19 +131,19 @@ def interrupted(stop: threading.Event) -> Stop:
     """The stop for a set ``stop`` flag: by signal N exit 128 + N, else as SIGINT."""
     signum = signal_of(stop)
     if signum is None or signum == signal.SIGINT:
-        return Stop(EXIT_INTERRUPTED, "interrupted", signal.SIGINT.name if signum else None)
+        return Stop(EXIT_INTERRUPTED, StopReason.INTERRUPTED, "interrupted", signal.SIGINT.name if signum else None)
     name = signal.Signals(signum).name
-    return Stop(EXIT_SIGNAL_BASE + signum, f"stopped by {name}", name)
+    return Stop(EXIT_SIGNAL_BASE + signum, StopReason.SIGNAL, f"stopped by {name}", name)
 
 
 def pending_stop(parts: RunParts, step: int, n_steps: int | None) -> Stop | None:
     """A reason to end before ``step``: capture failed, stop flag set, duration reached."""
     if parts.rec.failed is not None:
-        return Stop(EXIT_CAPTURE_FAILED, f"capture failed: {parts.rec.failed}")
+        return Stop(EXIT_CAPTURE_FAILED, _capture_stop(parts.rec.failed), f"capture failed: {parts.rec.failed}")
     if parts.stop.is_set():
         return interrupted(parts.stop)
     if n_steps is not None and step >= n_steps:
-        return Stop(EXIT_OK, f"duration reached ({n_steps} steps)")
+        return Stop(EXIT_OK, StopReason.COMPLETED, f"duration reached ({n_steps} steps)")
     return None
 
 
@@ -184,8 +156,8 @@ def control_step(parts: RunParts, step: int) -> Stop | None:
     out = parts.controller.step()
     rec = parts.rec
     if rec.recording:  # no messages built for nobody
-        rec.write("/control/neurons", _neurons(step, out))
-        rec.write("/control/commands", _commands(step, out))
+        rec.write("/control/neurons", NeuronsRecord.of(step, out).to_message())
+        rec.write("/control/commands", CommandsRecord.of(step, out).to_message())
     try:
         reading = parts.link.exchange(out.commands)
     except MBoardError as exc:
@@ -193,7 +165,7 @@ def control_step(parts: RunParts, step: int) -> Stop | None:
     parts.watchdog.ok()
     rec.flush_bytes()
     if rec.recording:
-        rec.write("/mboard/sensors", _sensors(step, reading))
+        rec.write("/mboard/sensors", SensorsRecord.of(step, reading).to_message())
     return None
 
 
@@ -210,7 +182,7 @@ def _link_failed(parts: RunParts, step: int, exc: MBoardError) -> Stop | None:
         return None
     rec.at(step + 1, rec.t_ns)
     rec.event("safety", "error", f"safety stop: {reason}")
-    return Stop(EXIT_SAFETY_STOP, f"safety stop: {reason}")
+    return Stop(EXIT_SAFETY_STOP, parts.watchdog.stop or StopReason.LINK_FAILURES, f"safety stop: {reason}")
 
 
 def run_loop(parts: RunParts, tuning: LoopTuning) -> tuple[Stop, int]:
@@ -275,6 +247,7 @@ def _summary(parts: RunParts, stop: Stop, steps: int, times: tuple[float, float]
     timing = clock.timing()
     return RunSummary(
         exit_code=stop.exit_code,
+        stop=stop.stop,
         stop_reason=stop.reason,
         clock=config.clock,
         steps=steps,
@@ -315,8 +288,13 @@ def _capture_failed(summary: RunSummary, rec: RunRecorder) -> RunSummary:
     """The summary once the capture is closed: a failure found on closing is the run's exit."""
     if rec.failed is None or summary.capture_error is not None:
         return summary
-    return dataclasses.replace(summary, exit_code=EXIT_CAPTURE_FAILED, stop_reason=f"capture failed: {rec.failed}",
-                               capture_error=str(rec.failed))
+    return dataclasses.replace(summary, exit_code=EXIT_CAPTURE_FAILED, stop=_capture_stop(rec.failed),
+                               stop_reason=f"capture failed: {rec.failed}", capture_error=str(rec.failed))
+
+
+def _capture_stop(error: CaptureError) -> StopReason:
+    """DISK_FULL or CAPTURE_ERROR, as the write error says."""
+    return getattr(error, "stop", StopReason.CAPTURE_ERROR)
 
 
 def run_stack(
@@ -379,6 +357,9 @@ def _open(stack: contextlib.ExitStack, config: RunConfig, selector: GaitSelector
         stack.callback(_close_capture, recorder, rec)
     if recorder is not None:
         rec.attach(recorder)
+        handler = recorder.log_handler(lambda: clock.log_time_ns(rec.step))  # the stack's log → /log
+        logging.getLogger("amos").addHandler(handler)
+        stack.callback(logging.getLogger("amos").removeHandler, handler)
     feed = VisionFeed(None, selector, rec, lockstep=clock.lockstep, frame_every=config.frame_every,
                       timeout_s=config.classifier_timeout_s)
     controller = Controller(c=selector.c, walk=config.walk)
