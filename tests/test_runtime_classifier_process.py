@@ -113,6 +113,7 @@ def test_a_killed_classifier_process_mid_run_keeps_the_gait_and_comes_back(model
 
 
 def test_an_oversized_camera_frame_is_dropped_and_counted_in_a_run(model_file, pty_board, tmp_path):
+    """The camera refuses a picture over 4K from its header; the run counts it and classifies the rest."""
     path, sure = model_file
     folder = _folder(tmp_path, sure["gravel"][:4])
     cv2.imwrite(str(folder / "001.jpg"), _oversized(cv2.imread(str(sure["gravel"][4]))))
@@ -120,7 +121,8 @@ def test_an_oversized_camera_frame_is_dropped_and_counted_in_a_run(model_file, p
         RunConfig(port=pty_board.path, camera=str(folder), model=path, clock="lockstep", frame_every=2,
                   duration_s=0.5, hysteresis_frames=2)
     )
-    assert summary.exit_code == EXIT_OK and summary.camera_frames == 4
-    assert summary.vision_dropped == {"frame too large": 1} and summary.classifications == 3
+    assert summary.exit_code == EXIT_OK and summary.camera_frames == 3
+    assert summary.vision_dropped == {"camera": 1} and summary.classifications == 3
+    assert "4000x2200 pixels" in summary.vision_problem or any("4000x2200" in w for w in summary.warnings)
     assert summary.classifier_restarts == 0 and summary.classifier_deaths == ()
     assert summary.group == "rough"
