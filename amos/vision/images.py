@@ -25,8 +25,9 @@ MAX_PIXELS = 50_000_000
 #: Encoded formats read, as Pillow names them (header and integrity); OpenCV decodes all of them.
 FORMATS = ("PNG", "JPEG", "BMP", "TIFF", "WEBP", "PPM")
 
-# Pillow warns from 89 MP on, in Image.open; every such image is above MAX_PIXELS and refused.
-warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+# Pillow warns about the images it parses (corrupt EXIF, 89 MP and more: above MAX_PIXELS anyway)
+# on stderr; check_image reports what makes an image unusable as a VisionError instead.
+warnings.filterwarnings("ignore", module=r"PIL\.")
 
 
 def as_uint8(image: np.ndarray, min_side: int = MIN_SIDE) -> np.ndarray:

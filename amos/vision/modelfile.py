@@ -92,6 +92,8 @@ PARAMETERS: dict[str, tuple[str, Callable[[object], bool]]] = {
     "cv_threads": ("an integer 1..1024", _integer(1, 1024)),
     "seed": ("an integer 0..2**32-1", _integer(0, 2**32 - 1)),
 }
+#: Arrays every model holds (the kernel SVM's); "vocabulary" too when it has local features.
+ARRAYS = ("support_vectors", "n_support", "dual_coef", "intercept", "prob_a", "prob_b")
 #: Parameters version 2 added; a version 1 file has neither (both off).
 ADDED_IN_2 = frozenset({"pyramid_levels", "dense_step"})
 
@@ -128,7 +130,7 @@ def read_model(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     """Read and verify a model file: (metadata, arrays). ModelFormatError when it is not sound."""
     path = Path(path)
     if not path.is_file():
-        raise VisionError(f"model file {path} does not exist")
+        raise VisionError(f"model file {path} does not exist or is not a file")
     try:
         with zipfile.ZipFile(path) as archive:
             infos = archive.infolist()
@@ -159,7 +161,7 @@ def read_model(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     digest = meta.pop("digest", None)
     if digest != _digest(meta, arrays):
         raise ModelFormatError(f"{path} fails its integrity check: the file was modified after it was written")
-    problems = _layout_problems(meta)
+    problems = _layout_problems(meta) + [f"array {name} is missing" for name in ARRAYS if name not in arrays]
     if problems:
         raise ModelFormatError(f"{path} is not a usable amos vision model: {'; '.join(problems)}")
     return meta, arrays
