@@ -81,12 +81,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from amos.control import CONTROL_PERIOD_S, CTR_DELAY_STEPS, LEG_NAMES
 from hil.errors import HilError
 
-#: Legs in the order of every foot array (amos.control.LEG_NAMES).
-LEG_NAMES: tuple[str, ...] = ("R0", "R1", "R2", "L0", "L1", "L2")
-#: CTr delay of each leg in steps (reference controller), LEG_NAMES order.
-CTR_DELAY_STEPS: tuple[int, ...] = (34, 17, 0, 82, 65, 48)
 #: The leg with delay 0: its lift-offs start the cycles.
 REFERENCE_LEG = "R2"
 GAITS: tuple[str, ...] = ("tripod", "tetrapod", "wave")
@@ -97,11 +94,6 @@ GAIT_BANDS: Mapping[str, tuple[float, float]] = {
     "tetrapod": (48.0, 67.0),
     "wave": (70.0, 110.0),
 }
-#: Tripod groups as the issue defines them (they follow from the delays).
-TRIPOD_GROUPS: tuple[frozenset[str], frozenset[str]] = (
-    frozenset({"R0", "R2", "L1"}),
-    frozenset({"R1", "L0", "L2"}),
-)
 _REF = LEG_NAMES.index(REFERENCE_LEG)
 
 
@@ -435,19 +427,27 @@ def cycles_between(analysis: GaitAnalysis, start: int, stop: int) -> list[Cycle]
     return [c for c in analysis.cycles if start <= c.start < stop]
 
 
-def settle_latency(cycles: Sequence[Cycle], event_step: int, gait: str, run: int = 2) -> float | None:
-    """Cycles from event_step until the gait is settled, or None if it never is.
+def settled_cycle(cycles: Sequence[Cycle], event_step: int, gait: str, run: int = 2) -> Cycle | None:
+    """The cycle at which the gait is settled after event_step, or None if it never is.
 
     Settled: the first cycle starting at or after event_step that begins a run
-    of ``run`` consecutive cycles labelled ``gait`` (or runs to the end). The
-    latency is (that cycle's start − event_step) / its period.
+    of ``run`` consecutive cycles labelled ``gait`` (or runs to the end).
     """
     after = [c for c in cycles if c.start >= event_step]
     for i, c in enumerate(after):
         window = after[i : i + run]
         if all(w.gait == gait for w in window):
-            return (c.start - event_step) / c.period_steps
+            return c
     return None
+
+
+def settle_latency(cycles: Sequence[Cycle], event_step: int, gait: str, run: int = 2) -> float | None:
+    """Cycles from event_step until the gait is settled (see settled_cycle), or None if it never is.
+
+    The latency is (the settled cycle's start − event_step) / its period.
+    """
+    c = settled_cycle(cycles, event_step, gait, run)
+    return None if c is None else (c.start - event_step) / c.period_steps
 
 
 def synthesize(
@@ -483,7 +483,7 @@ def plot_gait_diagram(
     contact: np.ndarray,
     path: str | Path,
     *,
-    period_s: float = 0.0372,
+    period_s: float = CONTROL_PERIOD_S,
     title: str = "",
     segments: Sequence[tuple[float, str]] = (),
     cycles: Sequence[Cycle] = (),

@@ -4,7 +4,8 @@ The scenario comes from the capture (its TOML text in the "amos" metadata
 record, key ``scenario_toml``, which ``amos-hil run`` stores), else from
 ``--scenario FILE``, else from the packaged ``hil/scenarios/<hil_scenario>.toml``.
 The observation is rebuilt with the runner's own ``observation_from`` from
-the capture's stack topics, /emulator/truth and /run/summary, and checked by
+the capture's ``amos.capture.run_record`` (stack topics, /emulator/truth,
+/run/summary), and checked by
 ``hil.assertions.evaluate``: a replay gives the live run's verdict. Output is
 ``amos-hil run``'s table or JSON (plus ``"replay": true``); exit 0 on pass,
 1 on fail.
@@ -13,6 +14,7 @@ the capture's stack topics, /emulator/truth and /run/summary, and checked by
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -25,7 +27,6 @@ from hil.triage_data import (
     ASSERTIONS_TOPIC,
     PACKAGED_SCENARIOS,
     SCENARIO_KEY,
-    TRUTH_TOPIC,
     TriageError,
     open_capture,
 )
@@ -55,36 +56,29 @@ def scenario_of(capture: Any, override: Path | None = None) -> Any:
     )
 
 
-def observation_of(capture: Any) -> tuple[Any, dict[str, Any]]:
-    """(hil.assertions.Observation, run summary) rebuilt from a capture as the runner builds them."""
-    from hil.runner import observation_from
-
-    summaries = capture.topic("/run/summary")
-    summary = dict(summaries[-1].message) if summaries else {}
-    truth = [m.message for m in capture.topic(TRUTH_TOPIC)]
-    try:
-        return observation_from(capture, truth, summary), summary
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise TriageError(f"{capture.path}: a sensor, decision or truth message lacks a field or has "
-                          f"a wrong type ({type(exc).__name__}: {exc})") from None
-
-
 def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None = None) -> tuple[Any, dict]:
     """Re-evaluate a capture: (hil.runner.BenchResult with run_dir the capture's folder, info).
 
-    info: "lost" (complete, lost_bytes, lost_messages of the capture) and
-    "recorded" (``recorded_verdict``: the live run's stored verdict, or None).
+    info: "lost" (complete, lost_bytes, lost_messages of the capture), "losses"
+    (``amos.capture.Losses.to_dict()``: unreadable chunks, the steps and seconds
+    whose records are gone) and "recorded" (``recorded_verdict``: the live run's stored verdict, or None).
 
     diagram: where to draw the gait diagram (None: the run's own gait.png if it
     is next to the capture, else none is drawn).
     """
+    from amos.capture import run_record
+
     from hil.assertions import evaluate
-    from hil.runner import BenchResult
+    from hil.runner import BenchResult, observation_from
+    from hil.runner_marks import marks_of
 
     t0 = time.perf_counter()
     capture = open_capture(path)
     sc = scenario_of(capture, scenario)
-    obs, summary = observation_of(capture)
+    run = run_record(capture)
+    obs, summary = observation_from(run), dict(run.summary or {})
+    if obs.x_m is None:  # a rig run: the boundaries are its marks (/hil/marks)
+        obs = dataclasses.replace(obs, marks=marks_of(capture))
     if len(obs.foot) == 0:
         raise TriageError(f"{capture.path}: no control steps recorded, nothing to check")
     evaluation = evaluate(sc, obs)
@@ -104,6 +98,7 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
     info = {
         "lost": {"complete": capture.complete, "lost_bytes": capture.lost_bytes,
                  "lost_messages": capture.lost_messages},
+        "losses": run.losses.to_dict(),
         "recorded": recorded_verdict(capture, result),
     }
     return result, info
@@ -139,7 +134,7 @@ def _main(args: argparse.Namespace) -> int:
     from hil.runner import format_table
 
     result, info = replay(args.capture, args.scenario, args.diagram)
-    lost, recorded = info["lost"], info["recorded"]
+    lost, losses, recorded = info["lost"], info["losses"], info["recorded"]
     if args.json:
         print(json.dumps(result.to_dict() | {"replay": True} | info, indent=2))
     else:
@@ -147,6 +142,9 @@ def _main(args: argparse.Namespace) -> int:
         if not lost["complete"]:
             print(f"capture cut off: {lost['lost_bytes']} bytes lost"
                   + (f" (at least {lost['lost_messages']} messages)" if lost["lost_messages"] else ""))
+        if losses["lost_chunks"] or losses["lost_steps"]:
+            print(f"capture damaged: {len(losses['lost_chunks'])} unreadable chunk(s), {losses['lost_steps']} "
+                  f"steps ({losses['lost_s']:.2f} s) without records")
         if recorded is not None and recorded["differs"]:
             print(f"the live run's recorded verdict was {'PASSED' if recorded['passed'] else 'FAILED'}; "
                   f"the replay differs on: {', '.join(recorded['differs'])} "

@@ -1,0 +1,96 @@
+"""The run's capture: the stack's MCAP plus the emulator's truth and the bench's checks, and the
+observation the checks read from it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from hil.runner_marks import MARK_SCHEMA, MARKS_TOPIC
+
+_TOPIC_TRUTH = "/emulator/truth"
+_TOPIC_ASSERT = "/hil/assertions"
+
+
+def read_truth(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            break  # a line cut off when the emulator stopped
+    return out
+
+
+def observation_from(run: Any, truth: list[dict[str, Any]] | None = None, summary: dict[str, Any] | None = None):
+    """An assertions.Observation from a RunRecord (``amos.capture.read_run``).
+
+    A Capture is read into one first, with the emulator's truth rows and the
+    run summary when they are not in it (the stack's own capture).
+    """
+    from amos.capture import Capture, run_record
+
+    from hil.assertions import Observation
+
+    if isinstance(run, Capture):
+        run = run_record(run, truth=truth, summary=summary)
+    decisions = tuple((d.step, d.gait, float(d.c)) for _, d in run.decisions)
+    return Observation(foot=np.array(run.foot), current_A=np.array(run.current_A), decisions=decisions,
+                       summary=dict(run.summary or {}), x_m=None if run.x_m is None else np.array(run.x_m))
+
+
+def truth_offset_ns(stack_capture: Any, truth: list[dict[str, Any]]) -> int:
+    """What to add to the truth's times (emulator seconds since its start) to put them on the stack's clock.
+
+    Lockstep: 0 (both count control periods from 0). Real time: the stack logs
+    wall-clock times; the truth row that first shows frame k + 1 belongs to
+    stack step k, and the median difference of their times is the offset.
+    """
+    steps = {int(m.message["step"]): m.log_time_ns for m in stack_capture.topic("/control/neurons")}
+    if not steps or not truth or steps.get(0, 0) < 10**15:  # lockstep log times start at 0
+        return 0
+    first: dict[int, float] = {}
+    for t in truth:
+        first.setdefault(int(t.get("frames", -1)), float(t["t_s"]))
+    diffs = [steps[k] - first[k + 1] * 1e9 for k in steps if k + 1 in first]
+    return int(np.median(diffs)) if diffs else 0
+
+
+def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], checks: dict[str, Any],
+                  metadata: dict[str, str], marks: Sequence[dict[str, Any]] = ()) -> Path:
+    """Write the stack's messages, the truth, the boundary marks and the checks into one MCAP file."""
+    from amos.capture import Recorder
+
+    meta = {}
+    for record in stack_capture.metadata.values():
+        meta.update(record)
+    meta.update(metadata)
+    last_ns = max((m.log_time_ns for m in stack_capture.messages), default=0)
+    with Recorder(out, meta) as rec:
+        for topic, (schema_name, schema) in stack_capture.schemas.items():
+            rec.register(topic, schema_name, schema)
+        rec.register(_TOPIC_TRUTH, "amos.EmulatorTruth",
+                     {"type": "object", "title": "amos.EmulatorTruth",
+                      "description": "the emulator's ground truth of one step (never seen by the stack)",
+                      "additionalProperties": True})
+        rec.register(_TOPIC_ASSERT, "amos.HilAssertions",
+                     {"type": "object", "title": "amos.HilAssertions",
+                      "description": "the bench's checks of this run", "additionalProperties": True})
+        # Truth interleaved by log time, so a cut-off capture still has the truth of the steps it keeps.
+        items = [(m.log_time_ns, m.topic, m.message) for m in stack_capture.messages]
+        offset = truth_offset_ns(stack_capture, truth)
+        items += [(int(round(float(t["t_s"]) * 1e9)) + offset, _TOPIC_TRUTH, t) for t in truth]
+        if marks:
+            rec.register(MARKS_TOPIC, MARK_SCHEMA["title"], MARK_SCHEMA)
+            step_ns = {int(m.message["step"]): m.log_time_ns for m in stack_capture.topic("/control/neurons")}
+            items += [(step_ns.get(int(m["step"]), last_ns), MARKS_TOPIC, m) for m in marks]
+        for t_ns, topic, message in sorted(items, key=lambda item: item[0]):
+            rec.write(topic, message, t_ns)
+        rec.write(_TOPIC_ASSERT, checks, last_ns)
+    return out
