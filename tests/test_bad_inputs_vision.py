@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 import skimage.data
 
+from amos.exit_codes import EXIT_ERROR
 from amos.vision.modelfile import read_model, write_model
 from amos.vision.training import train_classifier
 
@@ -32,8 +33,6 @@ from amos.vision.training import train_classifier
 pytestmark = pytest.mark.timeout(1200)
 
 ROOT = Path(__file__).resolve().parents[1]
-#: `amos` exit code for an error the user can act on (amos.cli prints "amos: error: ...").
-EXIT_ERROR = 1
 #: Peak memory allowed to `classify` of a 20000 x 20000 PNG: decoding it would take 1.2 GB.
 REFUSED_RSS_BYTES = 600 * 1024 * 1024
 
@@ -83,7 +82,8 @@ def problem(case: Case, outcome: Outcome) -> str | None:
     """Why the outcome is not clean, or None."""
     if "Traceback" in outcome.stdout + outcome.stderr:
         return "Traceback"
-    errors = [line for line in outcome.stderr.splitlines() if line.strip() and "\r" not in line]
+    # progress bars redraw with "\r" and are not lines of their own
+    errors = [line for line in outcome.stderr.split("\n") if line.strip() and "\r" not in line]
     if outcome.code == EXIT_ERROR and case.expect in ("error", "either"):
         if len(errors) != 1 or not errors[0].startswith("amos: error: "):
             return f"not one error line: {errors!r}"

@@ -73,6 +73,7 @@ def _experiments(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace) -> int:
     from amos.vision.classifier import OBJECTS_CONFIG, PAPER_CONFIG
+    from amos.vision.modelfile import check_writable
     from amos.vision.training import train_classifier
 
     params = dict(PAPER_CONFIG) if args.paper else dict(OBJECTS_CONFIG) if args.objects else {}
@@ -80,6 +81,7 @@ def _train(args: argparse.Namespace) -> int:
     for name in ("vocabulary_size", "kernel", "pyramid_levels", "dense_step"):
         if getattr(args, name) is not None:
             params[name] = getattr(args, name)
+    check_writable(args.out)  # before the training, not after it
     split = {"test_blocks": 0, "folds": args.folds} if args.all else {}
     model, report = train_classifier(
         args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=True, **split, **params

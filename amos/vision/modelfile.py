@@ -126,6 +126,17 @@ def write_model(path: str | Path, metadata: dict, arrays: dict[str, np.ndarray])
         raise VisionError(f"cannot write model {path}: {exc.strerror or exc}") from exc
 
 
+def check_writable(path: str | Path) -> None:
+    """VisionError unless a model can be written to ``path`` (its folder exists; it is no folder itself)."""
+    path = Path(path)
+    if path.is_dir():
+        raise VisionError(f"cannot write model {path}: it is a folder")
+    if not path.parent.is_dir():
+        raise VisionError(f"cannot write model {path}: folder {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK):
+        raise VisionError(f"cannot write model {path}: folder {path.parent} is not writable")
+
+
 def read_model(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     """Read and verify a model file: (metadata, arrays). ModelFormatError when it is not sound."""
     path = Path(path)
