@@ -1,0 +1,232 @@
+"""Camera rate of the terrain classifier: accuracy against frames/s on 640x360 frames, one core.
+
+Usage: .venv/bin/python benchmarks/vision_camera_rate.py [--data ../shared/data/terrain]
+       [--only NAME ...] [--train-per-class N] [--frames 40] [--repeat 3] [--models DIR] [--no-breakdown]
+
+Every configuration is a TerrainClassifier trained on all training images
+(or ``--train-per-class N`` of them, evenly spaced) of the terrain block
+split of vision_accuracy.py (5 blocks, 1 test block per class, gap 5,
+seed 0) and scored on the held-out block three ways:
+``holdout`` (the files as they are, 224x224), ``blur10`` (a 10 px horizontal
+motion blur, as in vision_accuracy.py) and ``camera`` (each file as the
+emulator's camera shows it: centre-cropped to 16:9 and resized to 640x360,
+then classified like a camera frame). Speed is ``classify`` on 40 camera
+frames of the test block, on one thread (``cv2.setNumThreads(1)``, BLAS
+limited to 1; pin the process with ``taskset -c N`` for one core):
+configurations take turns on each frame, a frame's time is the fastest of
+``--repeat`` runs, and medians are over frames. Wall time and the thread's
+CPU time are both reported, since on a shared machine the wall clock also
+counts time the core spent on other processes. ``--breakdown`` (default on)
+times the stages of ``classify`` separately: frame check and blank test,
+shrink and grey, SIFT detection alone, SIFT detection and descriptors,
+word assignment, SVM.
+
+The training images are 224 px, so a ``max_side`` of 224 or more leaves them
+unchanged: configurations that differ only there share one trained model
+(``max_side`` then only changes how camera frames are shrunk).
+``--models DIR`` keeps the trained models there and reuses them.
+Prints JSON lines and Markdown tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import hashlib
+import json
+import logging
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from amos.vision import TerrainClassifier, block_split, load_image_folder
+from amos.vision.images import as_uint8, is_blank, motion_blur, read_image, shrink, to_gray
+from amos.vision.training import evaluate
+
+log = logging.getLogger("vision_camera_rate")
+
+SPLIT = {"n_blocks": 5, "test_blocks": 1, "gap": 5, "seed": 0}  # as vision_accuracy.py
+CAMERA = (640, 360)
+#: name -> TerrainClassifier parameters (on top of its defaults).
+CONFIGS = {
+    "320 px, all keypoints (old default)": {"max_side": 320, "max_keypoints": None},
+    "240 px, all keypoints": {"max_side": 240, "max_keypoints": None},
+    "224 px, all keypoints": {"max_side": 224, "max_keypoints": None},
+    "320 px, 300 keypoints": {"max_side": 320, "max_keypoints": 300},
+    "240 px, 300 keypoints": {"max_side": 240, "max_keypoints": 300},
+    "240 px, 200 keypoints": {"max_side": 240, "max_keypoints": 200},
+    "240 px, 150 keypoints": {"max_side": 240, "max_keypoints": 150},
+    "240 px, 100 keypoints": {"max_side": 240, "max_keypoints": 100},
+    "192 px, all keypoints": {"max_side": 192, "max_keypoints": None},
+    "160 px, all keypoints": {"max_side": 160, "max_keypoints": None},
+}
+
+
+def camera_view(image: np.ndarray, size: tuple[int, int] = CAMERA) -> np.ndarray:
+    """The picture the emulator's camera makes of an image: centre crop to the aspect, INTER_LINEAR resize."""
+    w, h = size
+    ih, iw = image.shape[:2]
+    if iw * h > ih * w:
+        cw = max(1, round(ih * w / h))
+        image = image[:, (iw - cw) // 2 : (iw - cw) // 2 + cw]
+    else:
+        ch = max(1, round(iw * h / w))
+        image = image[(ih - ch) // 2 : (ih - ch) // 2 + ch]
+    return cv2.resize(image, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def training_params(params: dict, train_side: int) -> dict:
+    """The parameters that decide the trained model: a max_side at or above the images' side is no shrink."""
+    side = params.get("max_side", 320)
+    return dict(params, max_side=None if side is None or side >= train_side else side)
+
+
+def with_max_side(model: TerrainClassifier, max_side: int | None) -> TerrainClassifier:
+    """A copy of a fitted model that shrinks frames to ``max_side`` (its training is unchanged)."""
+    out = copy.deepcopy(model)
+    out.set_params(max_side=max_side)
+    out.pipeline_.named_steps["features"].max_side = max_side
+    return out
+
+
+def trained(params: dict, paths: list[Path], labels: list[str], models: Path | None) -> tuple[TerrainClassifier, float]:
+    """Train (or load from ``models``) TerrainClassifier(**params); returns it and the training seconds (0 if loaded)."""
+    key = hashlib.sha256(json.dumps([params, [str(p) for p in paths]], sort_keys=True).encode()).hexdigest()[:12]
+    path = models / f"camera-rate-{key}.npz" if models else None
+    if path is not None and path.is_file():
+        return TerrainClassifier.load(path), 0.0
+    start = time.perf_counter()
+    model = TerrainClassifier(**params).fit(paths, labels)
+    seconds = time.perf_counter() - start
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        model.save(path)
+    return model, seconds
+
+
+def _best(fn, item, repeat: int) -> tuple[float, float]:
+    """Fastest wall and thread-CPU milliseconds of ``repeat`` calls."""
+    wall = cpu = float("inf")
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.thread_time()
+        fn(item)
+        cpu = min(cpu, time.thread_time() - c0)
+        wall = min(wall, time.perf_counter() - w0)
+    return wall * 1000.0, cpu * 1000.0
+
+
+def stages(model: TerrainClassifier) -> dict:
+    """The steps of ``classify`` as separately timed functions of a frame (CPU time is what is compared)."""
+    steps = model.pipeline_.named_steps
+    extractor, encoder, svm = steps["features"], steps["encode"], steps["svm"]
+    sift = cv2.SIFT_create(nfeatures=extractor.max_keypoints or 0, contrastThreshold=extractor.contrast_threshold)
+
+    def gray(frame):
+        return to_gray(shrink(frame, extractor.max_side))
+
+    return {
+        "check+blank": lambda f: is_blank(as_uint8(f)),
+        "shrink+grey": gray,
+        "sift detect": lambda f: sift.detect(gray(f), None),
+        "sift detect+descriptors": lambda f: sift.detectAndCompute(gray(f), None),
+        "features step": extractor.extract,
+        "words": lambda f: encoder.transform([extractor.extract(f)]),
+        "svm": lambda f: svm.predict_proba(encoder.transform([extractor.extract(f)])),
+        "classify": model.classify,
+    }
+
+
+def breakdown(models: dict[str, TerrainClassifier], frames: list[np.ndarray], repeat: int) -> list[dict]:
+    """Median CPU ms per stage; 'words' and 'svm' are net of the stages before them."""
+    rows = []
+    for name, model in models.items():
+        fns = stages(model)
+        cpu = {stage: float(np.median([_best(fn, f, repeat)[1] for f in frames])) for stage, fn in fns.items()}
+        keypoints = float(np.median([len(model.pipeline_.named_steps["features"].extract(f)) for f in frames]))
+        row = {"config": name, "keypoints": keypoints, **{k: round(v, 2) for k, v in cpu.items()}}
+        row["words"] = round(cpu["words"] - cpu["features step"], 2)
+        row["svm"] = round(cpu["svm"] - cpu["words"] - cpu["features step"], 2)
+        row["n_support"] = int(model.pipeline_.named_steps["svm"].support_vectors_.shape[0])
+        print(json.dumps({"breakdown": row}), flush=True)
+        rows.append(row)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data" / "terrain")
+    parser.add_argument("--only", action="append", default=[], help="a configuration name; repeat for more (default: all)")
+    parser.add_argument("--train-per-class", type=int, default=None, metavar="N", help="training images per class (default: all)")
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--models", type=Path, default=None, help="keep and reuse trained models in this folder")
+    parser.add_argument("--no-breakdown", dest="breakdown", action="store_false")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    configs = {k: v for k, v in CONFIGS.items() if not args.only or k in args.only}
+
+    folder = load_image_folder(args.data, verify=False)
+    split = block_split(folder.labels, train_per_class=args.train_per_class, **SPLIT)
+    train = [folder.paths[i] for i in split.train]
+    train_labels = [folder.labels[i] for i in split.train]
+    test_labels = [folder.labels[i] for i in split.test]
+    native = [read_image(folder.paths[i]) for i in split.test]
+    train_side = max(read_image(p).shape[:2] for p in train[:: max(1, len(train) // 50)])[0]
+    sets = {
+        "holdout": native,
+        "blur10": [motion_blur(im, 10, 0.0) for im in native],
+        "camera": [camera_view(im) for im in native],
+    }
+    frames = [sets["camera"][i] for i in np.linspace(0, len(native) - 1, args.frames).astype(int)]
+
+    rows, models, fitted = [], {}, {}
+    with threadpool_limits(1):
+        cv2.setNumThreads(1)
+        for name, params in configs.items():
+            key = json.dumps(training_params(params, train_side), sort_keys=True)
+            if key not in fitted:
+                log.info("training %s on %d images", key, len(train))
+                fitted[key] = trained(json.loads(key), train, train_labels, args.models)
+            base, seconds = fitted[key]
+            model = with_max_side(base, params.get("max_side", 320))
+            models[name] = model
+            row = {"config": name, "params": params, "n_train": len(train), "n_test": len(native), "train_s": round(seconds, 1)}
+            for set_name, images in sets.items():
+                row[set_name] = evaluate(model, images, test_labels).accuracy
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+
+        for model in models.values():
+            model.classify(frames[0])  # warm-up
+        wall = {name: [] for name in models}
+        cpu = {name: [] for name in models}
+        for frame in frames:  # configurations take turns on each frame, so load hits them alike
+            for name, model in models.items():
+                w, c = _best(model.classify, frame, args.repeat)
+                wall[name].append(w)
+                cpu[name].append(c)
+        for row in rows:
+            name = row["config"]
+            row.update(wall_ms=float(np.median(wall[name])), cpu_ms=float(np.median(cpu[name])),
+                       cpu_p90_ms=float(np.percentile(cpu[name], 90)))
+            print(json.dumps({"speed": {k: row[k] for k in ("config", "wall_ms", "cpu_ms", "cpu_p90_ms")}}), flush=True)
+        parts = breakdown(models, frames, args.repeat) if args.breakdown else []
+
+    print("\n| configuration | hold-out | blur 10 px | camera view | median CPU ms | frames/s (CPU) | median wall ms | frames/s (wall) |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for r in rows:
+        print(f"| {r['config']} | {100 * r['holdout']:.1f} % | {100 * r['blur10']:.1f} % | {100 * r['camera']:.1f} % | "
+              f"{r['cpu_ms']:.1f} | {1000 / r['cpu_ms']:.1f} | {r['wall_ms']:.1f} | {1000 / r['wall_ms']:.1f} |")
+    if parts:
+        print("\n| configuration | keypoints | check+blank | shrink+grey | SIFT detect | SIFT detect+descriptors | words | SVM | classify | support vectors |")
+        print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+        for p in parts:
+            print(f"| {p['config']} | {p['keypoints']:.0f} | {p['check+blank']:.1f} | {p['shrink+grey']:.1f} | {p['sift detect']:.1f} | "
+                  f"{p['sift detect+descriptors']:.1f} | {p['words']:.1f} | {p['svm']:.1f} | {p['classify']:.1f} | {p['n_support']} |")
+
+
+if __name__ == "__main__":
+    main()
