@@ -1,12 +1,13 @@
 """Camera rate of the terrain classifier: accuracy against frames/s on 640x360 frames, one core.
 
 Usage: .venv/bin/python benchmarks/vision_camera_rate.py [--data ../shared/data/terrain]
-       [--only NAME ...] [--train-per-class N] [--frames 40] [--repeat 3] [--models DIR] [--no-breakdown]
+       [--only NAME ...] [--train-per-class N] [--test-every K] [--frames 40] [--repeat 3] [--models DIR] [--no-breakdown]
+       .venv/bin/python benchmarks/vision_camera_rate.py --sift-sweep [--frames 40] [--repeat 3]
 
 Every configuration is a TerrainClassifier trained on all training images
 (or ``--train-per-class N`` of them, evenly spaced) of the terrain block
 split of vision_accuracy.py (5 blocks, 1 test block per class, gap 5,
-seed 0) and scored on the held-out block three ways:
+seed 0) and scored on the held-out block (every ``--test-every``-th file) three ways:
 ``holdout`` (the files as they are, 224x224), ``blur10`` (a 10 px horizontal
 motion blur, as in vision_accuracy.py) and ``camera`` (each file as the
 emulator's camera shows it: centre-cropped to 16:9 and resized to 640x360,
@@ -20,6 +21,12 @@ counts time the core spent on other processes. ``--breakdown`` (default on)
 times the stages of ``classify`` separately: frame check and blank test,
 shrink and grey, SIFT detection alone, SIFT detection and descriptors,
 word assignment, SVM.
+
+``--sift-sweep`` trains nothing: it times OpenCV SIFT alone (shrink, grey,
+detection, descriptors) on the same camera frames over frame size, layers
+per octave (the contrast threshold scaled with them, as OpenCV divides it
+by the layers), keypoint cap and the part of the frame kept (all, or the
+lower two thirds: the ground nearest the robot).
 
 The training images are 224 px, so a ``max_side`` of 224 or more leaves them
 unchanged: configurations that differ only there share one trained model
@@ -155,25 +162,71 @@ def breakdown(models: dict[str, TerrainClassifier], frames: list[np.ndarray], re
     return rows
 
 
+#: --sift-sweep settings: (max_side, layers per octave, keypoint cap, keep the lower 2/3 only).
+SWEEP = [(side, layers, cap, lower) for side in (320, 240, 224, 192, 160) for layers, cap, lower in
+         ((3, 0, False), (2, 0, False), (3, 300, False), (3, 150, False), (3, 0, True))]
+
+
+def sift_sweep(frames: list[np.ndarray], repeat: int, contrast: float = 0.01) -> list[dict]:
+    """Median CPU ms of shrink + grey + SIFT (detection alone, and with descriptors) per setting; settings take turns per frame."""
+    runs = {s: {"detect": [], "both": [], "keypoints": []} for s in SWEEP}
+    for frame in frames:
+        for setting in SWEEP:
+            side, layers, cap, lower = setting
+            sift = cv2.SIFT_create(nfeatures=cap, nOctaveLayers=layers, contrastThreshold=contrast * layers / 3)
+
+            def gray(f):
+                g = to_gray(shrink(f, side))
+                return g[g.shape[0] // 3 :] if lower else g
+
+            runs[setting]["detect"].append(_best(lambda f: sift.detect(gray(f), None), frame, repeat)[1])
+            runs[setting]["both"].append(_best(lambda f: sift.detectAndCompute(gray(f), None), frame, repeat)[1])
+            runs[setting]["keypoints"].append(len(sift.detect(gray(frame), None)))
+    rows = []
+    for (side, layers, cap, lower), r in runs.items():
+        row = {"max_side": side, "layers": layers, "cap": cap or None, "region": "lower 2/3" if lower else "all",
+               "keypoints": float(np.median(r["keypoints"])), "detect_ms": float(np.median(r["detect"])),
+               "sift_ms": float(np.median(r["both"]))}
+        print(json.dumps({"sweep": row}), flush=True)
+        rows.append(row)
+    print("\n| max side | layers | cap | region | keypoints | detect CPU ms | detect+descriptors CPU ms |")
+    print("| ---: | ---: | ---: | --- | ---: | ---: | ---: |")
+    for r in rows:
+        print(f"| {r['max_side']} | {r['layers']} | {r['cap'] or 'all'} | {r['region']} | {r['keypoints']:.0f} | "
+              f"{r['detect_ms']:.1f} | {r['sift_ms']:.1f} |")
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data" / "terrain")
     parser.add_argument("--only", action="append", default=[], help="a configuration name; repeat for more (default: all)")
     parser.add_argument("--train-per-class", type=int, default=None, metavar="N", help="training images per class (default: all)")
+    parser.add_argument("--test-every", type=int, default=1, metavar="K", help="score every K-th held-out file (default: all)")
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--models", type=Path, default=None, help="keep and reuse trained models in this folder")
     parser.add_argument("--no-breakdown", dest="breakdown", action="store_false")
+    parser.add_argument("--sift-sweep", action="store_true", help="only time OpenCV SIFT over its settings (no training)")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.sift_sweep:
+        folder = load_image_folder(args.data, verify=False)
+        test = block_split(folder.labels, **SPLIT).test
+        picks = test[np.linspace(0, len(test) - 1, args.frames).astype(int)]
+        with threadpool_limits(1):
+            cv2.setNumThreads(1)
+            sift_sweep([camera_view(read_image(folder.paths[i])) for i in picks], args.repeat)
+        return
     configs = {k: v for k, v in CONFIGS.items() if not args.only or k in args.only}
 
     folder = load_image_folder(args.data, verify=False)
     split = block_split(folder.labels, train_per_class=args.train_per_class, **SPLIT)
     train = [folder.paths[i] for i in split.train]
     train_labels = [folder.labels[i] for i in split.train]
-    test_labels = [folder.labels[i] for i in split.test]
-    native = [read_image(folder.paths[i]) for i in split.test]
+    test = split.test[:: args.test_every]
+    test_labels = [folder.labels[i] for i in test]
+    native = [read_image(folder.paths[i]) for i in test]
     train_side = max(read_image(p).shape[:2] for p in train[:: max(1, len(train) // 50)])[0]
     sets = {
         "holdout": native,
