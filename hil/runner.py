@@ -232,7 +232,7 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     stack_mcap.unlink()
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
-    source = "truth" if truth else (f"marks ({marks[0].source})" if marks else "none")
+    source = "truth" if truth else "none" if marks is None else "marks (file)" if rig.marks else "marks (operator)"
     return evaluation, capture, diagram, source
 
 
