@@ -73,6 +73,11 @@ log = logging.getLogger(__name__)
 
 
 
+#: Lockstep: seconds the loop waits for a classification (the stack's default, 10 s, is shorter than
+#: the classifier process's start on a loaded host, and a late first result shifts every switch).
+LOCKSTEP_CLASSIFIER_TIMEOUT_S = 120.0
+
+
 class ScenarioSkipped(HilError):
     """The scenario cannot run here (it needs the emulator and the run is on a port)."""
 
@@ -102,6 +107,8 @@ def stack_args(scenario: Scenario, record: Path, clock: str) -> list[str]:
     ]
     if clock == "realtime":
         args += ["--rt-priority", str(RT_PRIORITY)]
+    else:  # simulated time stands still while the loop waits, so a slow classifier start moves nothing
+        args += ["--classifier-timeout", f"{LOCKSTEP_CLASSIFIER_TIMEOUT_S:g}"]
     if scenario.gait_table_path() is not None:
         args += ["--gaits", str(scenario.gait_table_path())]
     return args

@@ -104,6 +104,7 @@ def rehearse(name: str, work: Path, late: int = 0) -> dict:
     return json.loads(proc.stdout)
 
 
+@pytest.mark.timeout(1800)  # two lockstep runs of a course (about 2 min each on a quiet host)
 @pytest.mark.parametrize("name", ["fig12a", "fig12b"])
 def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
     emulator_path = hil_run(SCENARIOS / f"{name}.toml", port=None)
@@ -140,6 +141,7 @@ def _harvest_agrees_with_the_truth(capture, truth: Path, out: Path, scenario: Sc
         assert row["camera_terrain"] == image.parent.name, (image, row["x_m"])
 
 
+@pytest.mark.timeout(900)
 def test_marks_one_segment_late_fail_naming_the_segment(tmp_path: Path) -> None:
     rig = rehearse("fig12a", tmp_path, late=1)
     assert not rig["passed"]
@@ -172,6 +174,7 @@ def _wait_for_body(truth: Path, x_m: float, runner: subprocess.Popen) -> None:
     raise AssertionError(f"the runner ended before the body reached {x_m} m: {runner.stderr.read()}")
 
 
+@pytest.mark.timeout(600)
 def test_operator_flow_place_mark_and_ctrl_c_is_interrupted_not_failed(tmp_path: Path) -> None:
     """Real time against a hand-started emulator: the operator places the robot, presses Enter at the
     boundary, then Ctrl-C: the stack stops and stands, the run is reported interrupted (exit 130)."""
