@@ -11,6 +11,7 @@ import cv2
 import pytest
 import skimage.data
 
+from amos.exit_codes import EXIT_SKIPPED
 from amos.cli import main as amos_main
 from hil.cli import main as hil_main
 from hil.runner_marks import read_marks_file
@@ -82,7 +83,7 @@ def test_fault_scenarios_are_skipped_on_a_port_with_their_reason(name: str, tmp_
     code = hil_main(["run", str(SCENARIOS / f"{name}.toml"), "--port", str(tmp_path / "tty"), "--json",
                      "--runs", str(tmp_path)])
     out = json.loads(capsys.readouterr().out)
-    assert code == 4 and out == {"scenario": name, "skipped": scenario.requires_reason}
+    assert code == EXIT_SKIPPED and out == {"scenario": name, "skipped": scenario.requires_reason}
     assert not list(tmp_path.iterdir())  # nothing ran
 
 
