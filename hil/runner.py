@@ -71,8 +71,6 @@ from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
 
-
-
 #: Lockstep: seconds the loop waits for a classification (the stack's default, 10 s, is shorter than
 #: the classifier process's start on a loaded host, and a late first result shifts every switch).
 LOCKSTEP_CLASSIFIER_TIMEOUT_S = 120.0
