@@ -71,6 +71,9 @@ from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
 
+#: Lockstep: seconds the loop waits for a classification (the stack's default, 10 s, is shorter than
+#: the classifier process's start on a loaded host, and a late first result shifts every switch).
+LOCKSTEP_CLASSIFIER_TIMEOUT_S = 120.0
 
 
 class ScenarioSkipped(HilError):
@@ -102,6 +105,8 @@ def stack_args(scenario: Scenario, record: Path, clock: str) -> list[str]:
     ]
     if clock == "realtime":
         args += ["--rt-priority", str(RT_PRIORITY)]
+    else:  # simulated time stands still while the loop waits, so a slow classifier start moves nothing
+        args += ["--classifier-timeout", f"{LOCKSTEP_CLASSIFIER_TIMEOUT_S:g}"]
     if scenario.gait_table_path() is not None:
         args += ["--gaits", str(scenario.gait_table_path())]
     return args
@@ -232,7 +237,7 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     stack_mcap.unlink()
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
-    source = "truth" if truth else (f"marks ({marks[0].source})" if marks else "none")
+    source = "truth" if truth else "none" if marks is None else "marks (file)" if rig.marks else "marks (operator)"
     return evaluation, capture, diagram, source
 
 
