@@ -13,6 +13,7 @@ import pytest
 
 from amos.capture import read_capture
 from amos.runtime import EXIT_OK, RunConfig, run_stack
+from amos.runtime.sched import LoopTuning
 
 from test_runtime_stack import PtyBoard
 
@@ -242,7 +243,9 @@ def test_realtime_run_with_a_model_file_and_real_time_priority(trained, pty_boar
     policy = os.sched_getscheduler(0)
     summary = run_stack(
         RunConfig(port=pty_board.path, camera=str(folder), model=path, clock="realtime", duration_s=2.0,
-                  hysteresis_frames=2, rt_priority=10)
+                  hysteresis_frames=2, rt_priority=10),
+        # not niced: on a host loaded by other tests a niced classifier may not get through 6 frames in 2 s
+        tuning=LoopTuning(classifier_nice=0),
     )
     assert os.sched_getscheduler(0) == policy  # restored after the run
     assert summary.exit_code == EXIT_OK and summary.classifications == 6
