@@ -5,9 +5,10 @@ For each c, the production controller's motor commands come from its CLI
 imports amos), drive the body on a uniform course of the group (with the sender's CTr trim,
 as the board receives them), and the
 energy per metre is paper eq. 1, E = I·V·t per metre: the mean simulated
-current times 5 V times the time, over the distance walked. The measuring
-window starts after a warm-up and spans whole CPG cycles (from the trace's
-own cpg0 column), so a partial step does not bias the distance.
+current times 5 V times the time, over the distance walked, measured by
+``emulator.energy.measure`` (the bench's measurement too): after the body's
+warm-up, over whole CPG cycles (from the trace's own cpg0 column), so a
+partial step does not bias the distance.
 """
 
 from __future__ import annotations
@@ -21,16 +22,18 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from emulator import energy
 from emulator.body import CONTROL_PERIOD_S, SUPPLY_V, Robot
 from emulator.course import GROUPS, Course
+from emulator.energy import WARMUP_S, steady_from
 from emulator.errors import EmulatorError
 from emulator.joints import MOTOR_KINDS, MOTOR_NAMES, command_to_degrees
+from emulator.progress import progress
 
 TRACE_COLUMNS = ("step", "cpg0", "cpg1", "pcpg0", "pcpg1", *MOTOR_NAMES)
 DEFAULT_C = "0.02:0.20:0.01"
 #: Steps the controller runs before its commands are used (its start-up transient).
 SETTLE_STEPS = 200
-WARMUP_S = 4.0
 #: The sender adds this to every CTr command before clipping (reference §3), so
 #: the board (and this sweep) sees the servos where the robot's bytes put them.
 CTR_TRIM = -0.1
@@ -104,29 +107,34 @@ def cycle_starts(cpg0: np.ndarray) -> np.ndarray:
     return np.flatnonzero((cpg0[:-1] < 0.0) & (cpg0[1:] >= 0.0)) + 1
 
 
-def measure(trace: Trace, course: Course, seed: int = 0, warmup_s: float = WARMUP_S) -> tuple[float | None, float]:
-    """(energy J/m or None, speed m/s) of walking the trace on a course, over whole CPG cycles."""
-    starts = cycle_starts(trace.cpg0)
-    starts = starts[starts * CONTROL_PERIOD_S >= warmup_s]
-    if len(starts) < 2:
-        raise SweepError("the trace is too short for two CPG cycles after the warm-up; use more seconds")
-    first, last = int(starts[0]), int(starts[-1])
+def walk(trace: Trace, course: Course, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Drive the body with the trace: per-step current (N,) A and position (N + 1,) m at each step's start."""
     robot = Robot(course, seed=seed)
     angles = board_degrees(trace.commands)
-    begin = None
-    for i in range(last):
-        if i == first:
-            begin = robot.state
+    energy = np.empty(len(angles) + 1)
+    x = np.empty(len(angles) + 1)
+    energy[0], x[0] = robot.state.energy_J, robot.state.x_m
+    for i in range(len(angles)):
         robot.set_targets(angles[i])
         robot.step(CONTROL_PERIOD_S)
-    end = robot.state
-    assert begin is not None
-    distance = end.x_m - begin.x_m
-    seconds = end.t_s - begin.t_s
-    mean_current = (end.energy_J - begin.energy_J) / (SUPPLY_V * seconds)
-    speed = distance / seconds
-    energy = mean_current * SUPPLY_V * seconds / distance if distance > 1e-3 else None  # paper eq. 1
-    return energy, speed
+        state = robot.state
+        energy[i + 1], x[i + 1] = state.energy_J, state.x_m
+    return np.diff(energy) / (SUPPLY_V * CONTROL_PERIOD_S), x
+
+
+def measure(trace: Trace, course: Course, seed: int = 0) -> tuple[float | None, float]:
+    """(energy J/m or None, speed m/s) of walking the trace on a course (emulator.energy.measure).
+
+    The trace's controller has already run (SETTLE_STEPS), so only the body's warm-up is skipped.
+    """
+    starts = cycle_starts(trace.cpg0)
+    first = steady_from(0, commands_settled=True)
+    stop = int(starts[-1]) if len(starts) else 0
+    current, x = walk(Trace(trace.cpg0[:stop], trace.commands[:stop]), course, seed)
+    m = energy.measure(current, x, starts, first, stop)
+    if m.energy_J_per_m is None and m.cycles < energy.MIN_CYCLES:
+        raise SweepError(f"the trace is too short to measure: {m.reason}; use more seconds")
+    return m.energy_J_per_m, (m.distance_m / m.seconds if m.seconds > 0 else 0.0)
 
 
 def parse_c_range(text: str) -> list[float]:
@@ -154,7 +162,7 @@ def sweep(group: str, cs: list[float], seconds: float = 24.0, seed: int = 0) -> 
     course = Course.uniform(group)
     steps = SETTLE_STEPS + int(math.ceil((WARMUP_S + seconds) / CONTROL_PERIOD_S))
     points = []
-    for c in cs:
+    for c in progress(cs, f"sweep {group}"):
         trace = controller_trace(c, steps)
         settled = Trace(trace.cpg0[SETTLE_STEPS:], trace.commands[SETTLE_STEPS:])
         energy, speed = measure(settled, course, seed)

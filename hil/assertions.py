@@ -22,8 +22,11 @@ Definitions:
   first segment's gait check covers it;
 - a segment's observed gait: the majority label of its cycles once settled,
   i.e. after the transition into it settled and before the next switch;
-- energy per metre (paper eq. 1): Σ I·5 V·Δt over the span / distance walked
-  in it, with I the stack's decoded current.
+- energy per metre (paper eq. 1, ``emulator.energy.measure``, as the sweep and
+  calibrate measure it): Σ I·5 V·Δt / distance walked, with I the stack's
+  decoded current, over whole gait cycles of the segment's steady stretch
+  (after the start-up transient of the walk or of the gait switch before it,
+  up to the next switch or the segment's end).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from emulator.energy import measure, steady_from
 from hil.analysis import (
     LEG_NAMES,
     UNKNOWN,
@@ -46,7 +50,6 @@ from hil.analysis import (
 )
 from hil.scenario import Scenario
 
-SUPPLY_V = 5.0
 CONTROL_PERIOD_S = 0.0372
 
 
@@ -161,14 +164,21 @@ def crossing_steps(x_m: np.ndarray, boundaries_m: Sequence[float]) -> list[int |
     return out
 
 
-def _energy(obs: Observation, a: int, b: int) -> tuple[float | None, float | None]:
-    if b - a < 2:
-        return None, None
-    joules = float(np.sum(obs.current_A[a:b]) * SUPPLY_V * obs.period_s)
+def _energy(obs: Observation, a: int, b: int, switch_steps: Sequence[int],
+            cycles: Sequence[Any]) -> tuple[float | None, float | None]:
+    """(distance m, J/m) of a segment's steady stretch (``emulator.energy.measure``; None on the robot).
+
+    The stretches between the stack's c changes (the start counts as one), each after its
+    start-up transient; the segment's is the longest part of one inside steps [a, b).
+    """
     if obs.x_m is None:
-        return None, joules
-    dist = float(obs.x_m[b - 1] - obs.x_m[a])
-    return dist, (joules / dist if dist > 0.01 else None)
+        return None, None
+    changes = [0, *sorted(switch_steps), len(obs.current_A)]
+    stretches = [(max(a, steady_from(lo, period_s=obs.period_s)), min(b, hi)) for lo, hi in zip(changes, changes[1:])]
+    lo, hi = max(stretches, key=lambda s: s[1] - s[0])
+    x = np.concatenate([[0.0], obs.x_m])
+    m = measure(obs.current_A, x, [c.start for c in cycles], lo, hi, obs.period_s)
+    return (m.distance_m if m.cycles else None), m.energy_J_per_m
 
 
 def _stuck_legs(analysis: GaitAnalysis, from_step: int) -> tuple[str, ...]:
@@ -288,7 +298,7 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
         observed = counts.most_common(1)[0][0] if inside else UNKNOWN
         span = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
         duty = float(analysis.contact[span].mean()) if span.size else None
-        dist, e_per_m = _energy(obs, a, b)
+        dist, e_per_m = _energy(obs, a, b, switch_steps, cycles)
         segments.append(SegmentResult(
             seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist, len(inside)))
         if seg.gait is not None:
@@ -333,3 +343,12 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
         checks.append(Check("loop jitter", got is not None and got <= exp.loop_jitter_p99_ms,
                             f"p99 {got} ms, limit {exp.loop_jitter_p99_ms:g}"))
     return Evaluation(tuple(checks), tuple(segments), tuple(transitions), loop, outcome, analysis, tuple(cross))
+
+
+def saving_check(comparison: Any, saving_min: float) -> Check:
+    """``[expect] adaptive_saving_min``: adaptive's energy per metre over the course (a hil.compare.Comparison)
+    at least saving_min below the best fixed gait's."""
+    adaptive, best = comparison.adaptive, comparison.best_fixed
+    return Check("adaptive saving", comparison.saving >= saving_min,
+                 f"adaptive {adaptive.energy_J_per_m:.1f} J/m, best fixed ({best.table}) {best.energy_J_per_m:.1f} J/m "
+                 f"over {adaptive.distance_m:.2f} m: saving {comparison.saving:.1%}, need ≥ {saving_min:.1%}")

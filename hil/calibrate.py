@@ -2,10 +2,14 @@
 
 For each c of a range the production stack walks (``python -m amos run`` with a
 one-group gait table, no camera) on the terrain the robot stands on; the
-energy per metre is E/d = Σ I·5 V·Δt / d over the walk after the start-up
-transient, with I the stack's own decoded current channel and d the distance:
-from the emulator's ground truth (``--emulator``) or, on the robot
-(``--port``), a distance the operator measures and types in. The c with the
+energy per metre is E/d = Σ I·5 V·Δt / d (``emulator.energy.measure``, as the
+sweep and the bench measure it: after the start-up transient, over whole gait
+cycles), with I the stack's own decoded current channel and d the distance
+from the emulator's ground truth (``--emulator``). On the robot (``--port``)
+the operator measures the whole walk's distance and types it in, so the energy
+is the whole walk's, transient included. A walk too short to measure (fewer
+than MIN_CYCLES whole cycles after the transient, or less than MIN_DISTANCE_M)
+is refused with the reason. The c with the
 least energy per metre goes into the group's entry of a gait table TOML
 (the format ``amos.gait.load_gait_table`` reads); the other entries come
 from ``--base`` (default: the packaged table).
@@ -20,16 +24,14 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
+from emulator import energy
+from emulator.progress import progress
 from hil.errors import HilError
 
-SUPPLY_V = 5.0
-CONTROL_PERIOD_S = 0.0372
-#: Steps skipped at the start of each walk: the delay lines fill (82 steps) and the body settles.
-SKIP_STEPS = 120
 #: Representative terrain class of each group (the emulator's choice).
 GROUP_TERRAIN = {"stiff": "floor", "loose": "sand", "rough": "gravel", "vegetated": "grass"}
 
@@ -68,70 +70,78 @@ def parse_range(text: str) -> list[float]:
     return [round(lo + k * step, 6) for k in range(n)]
 
 
-def energy_point(c: float, current_A: np.ndarray, distance_m: float) -> Point:
-    """Energy per metre (paper eq. 1) from per-step current and the distance walked."""
-    seconds = len(current_A) * CONTROL_PERIOD_S
-    mean_i = float(np.mean(current_A)) if len(current_A) else math.nan
-    e = mean_i * SUPPLY_V * seconds / distance_m if distance_m > 0.01 else None
-    return Point(c, mean_i, distance_m, seconds, e)
+def energy_point(c: float, current_A: np.ndarray, x_m: np.ndarray | None, cycle_starts: Sequence[int],
+                 distance_m: float | None = None) -> Point:
+    """Energy per metre (paper eq. 1, ``emulator.energy.measure``) of one walk at c, from its start.
+
+    current_A (T,) A per step; x_m (T + 1,) m at each step's start (emulator truth), or None on the
+    robot, where distance_m is the whole walk's (typed in) and the energy is the whole walk's.
+    Raises CalibrationError when the walk is too short to measure.
+    """
+    if x_m is None:  # the robot: the typed distance is the whole walk's
+        if distance_m is None or distance_m < energy.MIN_DISTANCE_M:
+            raise CalibrationError(f"c={c:g}: a walk of {distance_m} m is too short to measure "
+                                   f"(needs {energy.MIN_DISTANCE_M:g} m); use a longer --duration")
+        joules, _ = energy.span_energy(current_A, np.zeros(len(current_A) + 1), 0, len(current_A))
+        seconds = len(current_A) * energy.CONTROL_PERIOD_S
+        return Point(c, joules / (energy.SUPPLY_V * seconds), distance_m, seconds, joules / distance_m)
+    first = energy.steady_from(0)
+    m = energy.measure(current_A, x_m, cycle_starts, first, len(current_A))
+    if m.energy_J_per_m is None:
+        raise CalibrationError(f"c={c:g}: the walk is too short to measure: {m.reason}; use a longer --duration "
+                               f"(the start-up transient alone is {first * energy.CONTROL_PERIOD_S:.1f} s)")
+    return Point(c, m.mean_current_A, m.distance_m, m.seconds, m.energy_J_per_m)
 
 
 def _walk(c: float, group: str, duration_s: float, port: str | None, work: Path,
-          ask_distance: Callable[[float], float]) -> Point:
+          ask_distance: Callable[[float], float], seed: int = 1) -> Point:
     from amos.capture import read_capture
 
-    from hil.runner import Emulator, read_truth, run_stack_process
+    from hil.analysis import analyze
+    from hil.runner import Emulator, observation_from, read_truth, run_stack_process
     from hil.scenario import Camera, Scenario, Segment
 
     table = work / f"gaits-{c:g}.toml"
     table.write_text(f'default_group = "{group}"\n[groups]\n{group} = {c}\n[gaits]\ncalibration = {c}\n')
-    record = work / f"walk-{c:g}.mcap"
+    record = work / f"walk-{c:g}-{seed}.mcap"
     emulator = None
     try:
         if port is None:
-            scenario = Scenario(name=f"calibrate-{group}-{c:g}", duration_s=duration_s,
+            scenario = Scenario(name=f"calibrate-{group}-{c:g}", duration_s=duration_s, seed=seed,
                                 segments=(Segment(GROUP_TERRAIN[group], 1000.0),), camera=Camera("none"))
-            run_dir = work / f"emu-{c:g}"
+            run_dir = work / f"emu-{c:g}-{seed}"
             run_dir.mkdir()
             emulator = Emulator(scenario, run_dir, None)
             link = emulator.start().get("link", str(emulator.link))
         else:
             link = port
         clock = "lockstep" if port is None else "realtime"
-        run_stack_process(["--port", link, "--gaits", table, "--duration", f"{duration_s:g}",
-                           "--clock", clock, "--record", record, "--scenario", f"calibrate-{group}"],
-                          timeout=duration_s * 2 + 120)
+        summary = run_stack_process(["--port", link, "--gaits", table, "--duration", f"{duration_s:g}",
+                                     "--clock", clock, "--record", record, "--scenario", f"calibrate-{group}"],
+                                    timeout=duration_s * 2 + 120)
     finally:
         if emulator is not None:
             emulator.stop()
-    sensors = read_capture(record).topic("/mboard/sensors")
-    steps = np.array([m.message["step"] for m in sensors])
-    current = np.array([m.message["current_A"] for m in sensors])
-    keep = steps >= SKIP_STEPS
-    if keep.sum() < 10:
-        raise CalibrationError(f"c={c:g}: the walk is too short to measure; use a longer --duration")
-    if emulator is not None:
-        truth = read_truth(emulator.truth)
-        xs = {t["step"]: t["x_m"] for t in truth}
-        first, last = int(steps[keep][0]) + 1, int(steps[keep][-1]) + 1
-        distance = xs.get(last, truth[-1]["x_m"]) - xs.get(first, truth[0]["x_m"])
-    else:
-        distance = ask_distance(c)
-    return energy_point(c, current[keep], float(distance))
+    obs = observation_from(read_capture(record), read_truth(emulator.truth) if emulator else [], summary)
+    starts = [cycle.start for cycle in analyze(obs.foot).cycles]
+    if obs.x_m is not None:
+        return energy_point(c, obs.current_A, np.concatenate([[0.0], obs.x_m]), starts)
+    return energy_point(c, obs.current_A, None, starts, ask_distance(c))
 
 
 def calibrate(group: str, cs: list[float], *, duration_s: float = 20.0, port: str | None = None,
-              ask_distance: Callable[[float], float] | None = None) -> list[Point]:
-    """Walk at each c and measure; returns one Point per c."""
+              ask_distance: Callable[[float], float] | None = None, seed: int = 1) -> list[Point]:
+    """Walk at each c and measure; returns one Point per c (progress on a terminal)."""
     if group not in GROUP_TERRAIN:
         raise CalibrationError(f"unknown group {group!r}; use one of {', '.join(GROUP_TERRAIN)}")
     ask = ask_distance or _ask_operator
     with tempfile.TemporaryDirectory(prefix="amos-calibrate-") as tmp:
-        return [_walk(c, group, duration_s, port, Path(tmp), ask) for c in cs]
+        return [_walk(c, group, duration_s, port, Path(tmp), ask, seed)
+                for c in progress(cs, f"calibrate {group}")]
 
 
 def _ask_operator(c: float) -> float:
-    print(f"c={c:g}: walked after the first {SKIP_STEPS} steps — distance in metres? ", end="",
+    print(f"c={c:g}: distance walked from the start, in metres? ", end="",
           file=sys.stderr, flush=True)
     line = sys.stdin.readline()
     try:

@@ -15,6 +15,7 @@ from hil.errors import HilError
 COMMAND_MODULES = (
     "hil.runner",
     "hil.calibrate",
+    "hil.compare",
     "hil.triage",
     "hil.replay",
 )

@@ -529,6 +529,10 @@ def run_scenario(
     stack_capture = read_capture(stack_mcap)
     obs = observation_from(stack_capture, truth, summary)
     evaluation = evaluate(scenario, obs)
+    if scenario.expect.adaptive_saving_min is not None:  # walks the fixed gaits too (hil.compare)
+        from hil.compare import with_saving_check
+
+        evaluation = with_saving_check(evaluation, scenario, obs, port=port, runs_dir=run_dir, model=model, data=data)
     result_stub = {
         "passed": evaluation.passed,
         "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in evaluation.checks],

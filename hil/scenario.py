@@ -35,6 +35,8 @@ A scenario is TOML::
     loop_jitter_p99_ms = 10.0        # optional (real time): p99 of |period − median|
     link_failures = [1, 50]          # optional: bounds on the stack's failed exchanges
     stuck_legs = ["R1"]              # optional: exactly these legs stop stepping after a fault
+    adaptive_saving_min = 0.05       # optional (emulator): adaptive uses ≥ 5 % less energy per metre
+                                     # over the course than the best fixed gait (hil.compare)
 
 ``load_scenario(path)`` validates everything and raises ``ScenarioError``
 naming the offending key.
@@ -67,7 +69,7 @@ _SEGMENT_KEYS = {"terrain", "length_m", "gait", "energy_J_per_m"}
 _CAMERA_KEYS = {"images", "image_range"}
 _EXPECT_KEYS = {
     "exit", "max_transition_cycles", "switches", "min_cycles", "min_distance_m",
-    "loop_period_ms", "loop_jitter_p99_ms", "link_failures", "stuck_legs",
+    "loop_period_ms", "loop_jitter_p99_ms", "link_failures", "stuck_legs", "adaptive_saving_min",
 }
 _LEGS = ("R0", "R1", "R2", "L0", "L1", "L2")
 
@@ -111,6 +113,7 @@ class Expect:
     loop_jitter_p99_ms: float | None = None
     link_failures: tuple[float, float] | None = None
     stuck_legs: tuple[str, ...] | None = None
+    adaptive_saving_min: float | None = None
 
 
 @dataclass(frozen=True)
@@ -271,6 +274,11 @@ def _expect(r: _Reader, table: Any) -> Expect:
         if not isinstance(legs, list) or not all(isinstance(x, str) and x in _LEGS for x in legs):
             raise r.fail("expect.stuck_legs", f"must be a list of leg names ({', '.join(_LEGS)}), got {legs!r}")
         kw["stuck_legs"] = tuple(sorted(set(legs)))
+    if "adaptive_saving_min" in t:
+        saving = r.number(t["adaptive_saving_min"], "expect.adaptive_saving_min")
+        if not -1.0 < saving < 1.0:
+            raise r.fail("expect.adaptive_saving_min", f"must be a fraction in (-1, 1), got {saving}")
+        kw["adaptive_saving_min"] = saving
     return Expect(**kw)
 
 

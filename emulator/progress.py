@@ -1,0 +1,30 @@
+"""Progress of a long measurement on a terminal: point k of n, elapsed, estimate; silent when piped."""
+
+from __future__ import annotations
+
+import sys
+from typing import IO, Iterable, Iterator, TypeVar
+
+from tqdm import tqdm
+
+T = TypeVar("T")
+_FORMAT = "{desc}: point {n_fmt} of {total_fmt} [{elapsed} elapsed, {remaining} left]"
+
+
+def progress(items: Iterable[T], what: str, stream: IO[str] | None = None) -> Iterator[T]:
+    """Yield items, drawing a progress line on stream (default stderr) only when it is a terminal."""
+    stream = sys.stderr if stream is None else stream
+    items = list(items)
+    bar = tqdm(items, desc=what, total=len(items), file=stream, bar_format=_FORMAT,
+               disable=not _is_terminal(stream), leave=False, dynamic_ncols=True)
+    try:
+        yield from bar
+    finally:
+        bar.close()
+
+
+def _is_terminal(stream: IO[str]) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False

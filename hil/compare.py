@@ -1,0 +1,269 @@
+"""`amos-hil compare SCENARIO`: the adaptive stack against each fixed gait on the same course.
+
+The scenario's course is walked first by the adaptive stack as ``amos-hil
+run`` walks it (the scenario's gait table, the camera and the classifier),
+then once per fixed gait: a copy of the scenario's table with every terrain
+group mapped to the tripod, the tetrapod or the wave c (no camera: nothing
+could change the gait), same seed and course. Fixed runs last
+FIXED_DURATION_FACTOR times as long, because a wrong gait crosses a ground
+slowly (the tripod digs into sand at 0.02 m/s).
+
+The stretch compared is the same for every run: from the start to where the
+adaptive run stopped. Energy per metre over it is Σ energy / Σ distance
+(``emulator.energy.span_energy``: steps from the body's crossing into the
+stretch to its crossing out, transients included, since the adaptive stack's
+switches cost what they cost), per segment and over the course. The saving
+is 1 − adaptive / best fixed. Needs the emulator's truth for the distances,
+so on the rig it is not measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from emulator.energy import span_energy
+from emulator.progress import progress
+from hil.errors import HilError
+from hil.scenario import Camera, Scenario, load_scenario
+
+log = logging.getLogger(__name__)
+
+#: The paper's three gaits, by their names in the gait table.
+FIXED_GAITS = ("tripod", "tetrapod", "wave")
+#: Fixed runs walk this many times the scenario's duration: the slowest wrong gait of the
+#: shipped courses (tripod on sand, 0.019 m/s) needs about 1.7 times the adaptive run's time.
+FIXED_DURATION_FACTOR = 2.5
+
+
+class CompareError(HilError):
+    """The comparison could not run or measure (a run fell short of the stretch, no truth)."""
+
+
+@dataclass(frozen=True)
+class SegmentEnergy:
+    terrain: str
+    gait: str
+    energy_J_per_m: float | None
+    distance_m: float
+    energy_J: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"terrain": self.terrain, "gait": self.gait, "energy_J_per_m": _r(self.energy_J_per_m),
+                "distance_m": _r(self.distance_m)}
+
+
+@dataclass(frozen=True)
+class RunEnergy:
+    """One walk of the stretch: ``table`` is "adaptive" or a fixed gait's name."""
+
+    table: str
+    segments: tuple[SegmentEnergy, ...]
+
+    @property
+    def distance_m(self) -> float:
+        return sum(s.distance_m for s in self.segments)
+
+    @property
+    def energy_J_per_m(self) -> float:
+        return sum(s.energy_J for s in self.segments) / self.distance_m
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"table": self.table, "energy_J_per_m": _r(self.energy_J_per_m), "distance_m": _r(self.distance_m),
+                "segments": [s.to_dict() for s in self.segments]}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    scenario: str
+    runs: tuple[RunEnergy, ...]
+    #: The folder holding the runs (and, from the CLI, the chart).
+    folder: Path | None = None
+
+    @property
+    def adaptive(self) -> RunEnergy:
+        return next(r for r in self.runs if r.table == "adaptive")
+
+    @property
+    def best_fixed(self) -> RunEnergy:
+        return min((r for r in self.runs if r.table != "adaptive"), key=lambda r: r.energy_J_per_m)
+
+    @property
+    def saving(self) -> float:
+        return 1.0 - self.adaptive.energy_J_per_m / self.best_fixed.energy_J_per_m
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "runs": [r.to_dict() for r in self.runs], "saving": _r(self.saving)}
+
+
+def _r(v: float | None) -> float | None:
+    return None if v is None else round(float(v), 4)
+
+
+def _gait_per_step(decisions: tuple[tuple[int, str, float], ...], steps: int) -> np.ndarray:
+    gaits = np.full(steps, "unknown", dtype=object)
+    for step, gait, _ in sorted(decisions):
+        gaits[max(step, 0):] = gait
+    return gaits
+
+
+def course_energy(table: str, scenario: Scenario, obs: Any, x_end_m: float) -> RunEnergy:
+    """Energy and distance per segment of the stretch [0, x_end_m] of one run (an assertions.Observation)."""
+    if obs.x_m is None or not len(obs.x_m):
+        raise CompareError(f"the {table} run has no ground truth: compare needs the emulator")
+    x = np.concatenate([[0.0], obs.x_m])
+    if x.max() < x_end_m:
+        raise CompareError(f"the {table} run walked {x.max():.2f} m, short of the {x_end_m:.2f} m the adaptive "
+                           f"run walked; it ran {len(obs.current_A) * obs.period_s:.0f} s "
+                           f"(FIXED_DURATION_FACTOR = {FIXED_DURATION_FACTOR:g})")
+    gaits = _gait_per_step(obs.decisions, len(obs.current_A))
+    edges = [0.0, *scenario.boundaries_m(), np.inf]
+    out = []
+    for seg, lo_m, hi_m in zip(scenario.segments, edges, edges[1:]):
+        if lo_m >= x_end_m:
+            break
+        a = int(np.argmax(x >= lo_m))
+        b = int(np.argmax(x >= min(hi_m, x_end_m)))
+        b = min(max(b, a), len(obs.current_A))
+        joules, metres = span_energy(obs.current_A, x, a, b, obs.period_s)
+        gait = Counter(gaits[a:b]).most_common(1)[0][0] if b > a else "unknown"
+        out.append(SegmentEnergy(seg.terrain, str(gait), joules / metres if metres > 0 else None, metres, joules))
+    return RunEnergy(table, tuple(out))
+
+
+def fixed_scenario(scenario: Scenario, gait: str, work: Path) -> Scenario:
+    """The scenario with every group of its gait table mapped to the c of `gait`."""
+    import tomli_w
+
+    from amos.gait import load_gait_table
+
+    base = load_gait_table(scenario.gait_table_path())
+    if gait not in base.gaits:
+        raise CompareError(f"the gait table {base.source} has no {gait!r} in [gaits]")
+    path = work / f"{scenario.name}-{gait}-gaits.toml"
+    path.write_text(tomli_w.dumps({"default_group": base.default_group,
+                                   "groups": {g: base.gaits[gait] for g in base.groups},
+                                   "gaits": dict(base.gaits)}), encoding="utf-8")
+    return dataclasses.replace(
+        scenario, name=f"{scenario.name}-{gait}", gaits=str(path.resolve()), camera=Camera("none"), start_c=None,
+        duration_s=scenario.duration_s * FIXED_DURATION_FACTOR,
+        expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
+
+
+def _observation(result: Any) -> Any:
+    from amos.capture import read_capture
+
+    from hil.runner import observation_from, read_truth
+
+    return observation_from(read_capture(result.capture), read_truth(result.run_dir / "truth.jsonl"), result.summary)
+
+
+def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | None = None, data: Path | None = None,
+            adaptive_obs: Any = None) -> Comparison:
+    """Walk the adaptive stack (unless its observation is given) and each fixed gait; measure the stretch."""
+    from hil.runner import run_scenario
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    plain = dataclasses.replace(scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
+    work = Path(runs_dir) / f"{scenario.name}-compare-{time.strftime('%Y%m%d-%H%M%S')}"
+    work.mkdir(parents=True, exist_ok=True)
+    tables = ([] if adaptive_obs is not None else ["adaptive"]) + list(FIXED_GAITS)
+    observed = {"adaptive": adaptive_obs} if adaptive_obs is not None else {}
+    for table in progress(tables, f"compare {scenario.name}"):
+        run = plain if table == "adaptive" else fixed_scenario(scenario, table, work)
+        observed[table] = _observation(run_scenario(run, runs_dir=work, model=model, data=data))
+    adaptive = observed["adaptive"]
+    if adaptive.x_m is None or not len(adaptive.x_m):
+        raise CompareError("the adaptive run has no ground truth: compare needs the emulator")
+    x_end = float(adaptive.x_m[-1])
+    runs = tuple(course_energy(t, scenario, observed[t], x_end) for t in ("adaptive", *FIXED_GAITS))
+    return Comparison(scenario.name, runs, work)
+
+
+def with_saving_check(evaluation: Any, scenario: Scenario, obs: Any, *, port: str | None, runs_dir: Path,
+                      model: Path | None, data: Path | None) -> Any:
+    """The evaluation plus the ``adaptive saving`` check of ``[expect] adaptive_saving_min``."""
+    from hil.assertions import Check, saving_check
+
+    if port is not None:
+        log.warning("%s: adaptive_saving_min not checked: it needs the emulator's ground truth", scenario.name)
+        return evaluation
+    try:
+        check = saving_check(compare(scenario, runs_dir=runs_dir, model=model, data=data, adaptive_obs=obs),
+                             scenario.expect.adaptive_saving_min)
+    except HilError as exc:
+        check = Check("adaptive saving", False, f"could not compare: {exc}")
+    return dataclasses.replace(evaluation, checks=(*evaluation.checks, check))
+
+
+def plot(comparison: Comparison, path: Path) -> Path:
+    """Bar chart: energy per metre per segment and over the course, one bar per table."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [s.terrain for s in comparison.adaptive.segments] + ["course"]
+    width = 0.8 / len(comparison.runs)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for k, run in enumerate(comparison.runs):
+        values = [s.energy_J_per_m or 0.0 for s in run.segments] + [run.energy_J_per_m]
+        xs = np.arange(len(labels)) + (k - (len(comparison.runs) - 1) / 2) * width
+        ax.bar(xs, values, width, label=f"{run.table} ({run.energy_J_per_m:.0f} J/m)")
+    ax.set_xticks(np.arange(len(labels)), labels)
+    ax.set_ylabel("energy per metre (J/m)")
+    ax.set_title(f"{comparison.scenario}: adaptive vs fixed gaits, saving {comparison.saving:.1%} "
+                 f"over the best fixed ({comparison.best_fixed.table})")
+    ax.legend()
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def format_table(comparison: Comparison) -> str:
+    lines = [f"{comparison.scenario}: energy per metre over the same {comparison.adaptive.distance_m:.2f} m"]
+    lines.append(f"{'table':<9} {'course J/m':>10} " + " ".join(f"{s.terrain:>14}" for s in comparison.adaptive.segments))
+    for run in comparison.runs:
+        cells = [f"{s.energy_J_per_m:7.1f} {s.gait[:6]:>6}" if s.energy_J_per_m else f"{'-':>14}" for s in run.segments]
+        lines.append(f"{run.table:<9} {run.energy_J_per_m:10.1f} " + " ".join(f"{c:>14}" for c in cells))
+    lines.append(f"saving of adaptive over the best fixed gait ({comparison.best_fixed.table}): {comparison.saving:.1%}")
+    return "\n".join(lines)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from hil.runner import DATA_ENV, DEFAULT_RUNS
+
+    p = subparsers.add_parser("compare", help="energy per metre: the adaptive stack against each fixed gait")
+    p.add_argument("scenario", type=Path, metavar="SCENARIO", help="scenario TOML (hil/scenarios/*.toml)")
+    p.add_argument("--model", type=Path, help="terrain model (as for amos-hil run)")
+    p.add_argument("--data", type=Path, help=f"terrain image folder (as for amos-hil run; default ${DATA_ENV})")
+    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="folder for the runs (default runs/)")
+    p.add_argument("--plot", type=Path, metavar="FILE.png",
+                   help="bar chart (default: compare.png in the comparison's run folder)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    comparison = compare(args.scenario, runs_dir=args.runs, model=args.model, data=args.data)
+    chart = plot(comparison, args.plot or comparison.folder / "compare.png")
+    if args.json:
+        print(json.dumps(comparison.to_dict(), indent=2))
+        print(f"amos-hil: chart {chart}", file=sys.stderr)
+    else:
+        print(format_table(comparison))
+        print(f"chart  {chart}")
+    return 0
