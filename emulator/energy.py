@@ -14,6 +14,8 @@ runner's segment checks and ``amos-hil compare`` measure the same thing:
   signal for DELAY_STEPS steps (from rest: no gait at all), then the body
   needs WARMUP_S to settle into the new stride. Steady state starts after
   both; a trace whose controller already ran (the sweep) skips only the warm-up;
+- **ground**: a segment's measurement keeps FEET_REACH_M from its ends, where
+  some feet still stand on the neighbouring ground (the runner does this);
 - **whole cycles**: the window runs from the first cycle start in steady
   state to the last cycle start before the end, so a partial step does not
   bias the distance; at least MIN_CYCLES cycles and MIN_DISTANCE_M, or the
@@ -44,6 +46,9 @@ from emulator.body import CONTROL_PERIOD_S, SUPPLY_V
 DELAY_STEPS = 82
 #: Seconds the body needs, once the commands are the new gait's, to settle into its stride.
 WARMUP_S = 4.0
+#: The feet reach this far ahead of and behind the body (hips at ±0.12 m, strokes ±0.09 m at the
+#: leg's 0.16 m reach): only while the body is this far inside a stretch of ground do all six stand on it.
+FEET_REACH_M = 0.2
 #: Fewest whole cycles a measurement needs: one cycle's stride varies with where the feet land.
 MIN_CYCLES = 2
 #: Shortest distance a measurement needs: below 5 cm an operator's tape (±5 mm) is a 10 % error.

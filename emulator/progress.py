@@ -16,7 +16,7 @@ def progress(items: Iterable[T], what: str, stream: IO[str] | None = None) -> It
     stream = sys.stderr if stream is None else stream
     items = list(items)
     bar = tqdm(items, desc=what, total=len(items), file=stream, bar_format=_FORMAT,
-               disable=not _is_terminal(stream), leave=False, dynamic_ncols=True)
+               disable=not _is_terminal(stream), leave=False, mininterval=0)
     try:
         yield from bar
     finally:

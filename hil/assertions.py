@@ -26,7 +26,8 @@ Definitions:
   calibrate measure it): Σ I·5 V·Δt / distance walked, with I the stack's
   decoded current, over whole gait cycles of the segment's steady stretch
   (after the start-up transient of the walk or of the gait switch before it,
-  up to the next switch or the segment's end).
+  up to the next switch or the segment's end), while all six feet stand on
+  the segment's ground (FEET_REACH_M inside its boundaries).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from emulator.energy import measure, steady_from
+from emulator.energy import FEET_REACH_M, measure, steady_from
 from hil.analysis import (
     LEG_NAMES,
     UNKNOWN,
@@ -168,15 +169,21 @@ def _energy(obs: Observation, a: int, b: int, switch_steps: Sequence[int],
             cycles: Sequence[Any]) -> tuple[float | None, float | None]:
     """(distance m, J/m) of a segment's steady stretch (``emulator.energy.measure``; None on the robot).
 
-    The stretches between the stack's c changes (the start counts as one), each after its
-    start-up transient; the segment's is the longest part of one inside steps [a, b).
+    Steps [a, b) are the body's span over the segment, narrowed to where all feet stand on it;
+    the stretches between the stack's c changes (the start counts as one), each after its
+    start-up transient; the segment's is the longest part of one inside [a, b).
     """
     if obs.x_m is None:
         return None, None
-    changes = [0, *sorted(switch_steps), len(obs.current_A)]
+    x = np.concatenate([[0.0], obs.x_m])
+    n = len(obs.current_A)
+    if a > 0:  # all six feet on the segment's ground: FEET_REACH_M inside each boundary the body crossed
+        a = int(np.argmax(x >= x[a] + FEET_REACH_M)) if x[-1] >= x[a] + FEET_REACH_M else n
+    if b < n:
+        b = int(np.argmax(x >= x[b] - FEET_REACH_M))
+    changes = [0, *sorted(switch_steps), n]
     stretches = [(max(a, steady_from(lo, period_s=obs.period_s)), min(b, hi)) for lo, hi in zip(changes, changes[1:])]
     lo, hi = max(stretches, key=lambda s: s[1] - s[0])
-    x = np.concatenate([[0.0], obs.x_m])
     m = measure(obs.current_A, x, [c.start for c in cycles], lo, hi, obs.period_s)
     return (m.distance_m if m.cycles else None), m.energy_J_per_m
 
