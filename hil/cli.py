@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "hil.runner",
     "hil.calibrate",
     "hil.compare",
+    "hil.bounds",
     "hil.triage",
     "hil.replay",
 )
