@@ -8,8 +8,9 @@ could change the gait), same seed and course. Fixed runs last
 FIXED_DURATION_FACTOR times as long, because a wrong gait crosses a ground
 slowly (the tripod digs into sand at 0.02 m/s).
 
-The stretch compared is the same for every run: from the start to where the
-adaptive run stopped. Energy per metre over it is Σ energy / Σ distance
+A fixed run that still falls short of the adaptive run's reach walks once
+more, long enough at the speed it showed. The stretch compared is the same
+for every run: from the start to where the adaptive run stopped. Energy per metre over it is Σ energy / Σ distance
 (``emulator.energy.span_energy``: steps from the body's crossing into the
 stretch to its crossing out, transients included, since the adaptive stack's
 switches cost what they cost), per segment and over the course. The saving
@@ -44,6 +45,8 @@ FIXED_GAITS = ("tripod", "tetrapod", "wave")
 #: Fixed runs walk this many times the scenario's duration: the slowest wrong gait of the
 #: shipped courses (tripod on sand, 0.019 m/s) needs about 1.7 times the adaptive run's time.
 FIXED_DURATION_FACTOR = 2.5
+#: A fixed run that falls short walks again, this much longer than its speed needs.
+RETRY_MARGIN = 1.3
 
 
 class CompareError(HilError):
@@ -160,6 +163,12 @@ def fixed_scenario(scenario: Scenario, gait: str, work: Path) -> Scenario:
         expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
 
 
+def _reach(obs: Any) -> float:
+    if obs.x_m is None or not len(obs.x_m):
+        raise CompareError("a run has no ground truth: compare needs the emulator")
+    return float(np.max(obs.x_m))
+
+
 def _observation(result: Any) -> Any:
     from amos.capture import read_capture
 
@@ -180,13 +189,17 @@ def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | No
     work.mkdir(parents=True, exist_ok=True)
     tables = ([] if adaptive_obs is not None else ["adaptive"]) + list(FIXED_GAITS)
     observed = {"adaptive": adaptive_obs} if adaptive_obs is not None else {}
+    x_end = _reach(adaptive_obs) if adaptive_obs is not None else 0.0
     for table in progress(tables, f"compare {scenario.name}"):
         run = plain if table == "adaptive" else fixed_scenario(scenario, table, work)
         observed[table] = _observation(run_scenario(run, runs_dir=work, model=model, data=data))
-    adaptive = observed["adaptive"]
-    if adaptive.x_m is None or not len(adaptive.x_m):
-        raise CompareError("the adaptive run has no ground truth: compare needs the emulator")
-    x_end = float(adaptive.x_m[-1])
+        reach = _reach(observed[table])
+        if table != "adaptive" and reach < x_end:  # slower than FIXED_DURATION_FACTOR allowed for: once more, longer
+            longer = dataclasses.replace(run, duration_s=run.duration_s * RETRY_MARGIN * x_end / max(reach, 0.05))
+            log.warning("%s: the %s run walked %.2f of %.2f m; walking %.0f s", scenario.name, table, reach, x_end,
+                        longer.duration_s)
+            observed[table] = _observation(run_scenario(longer, runs_dir=work, model=model, data=data))
+        x_end = _reach(observed["adaptive"])
     runs = tuple(course_energy(t, scenario, observed[t], x_end) for t in ("adaptive", *FIXED_GAITS))
     return Comparison(scenario.name, runs, work)
 

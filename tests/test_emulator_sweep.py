@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import subprocess
 import sys
 
@@ -87,30 +88,35 @@ def test_sweep_cli_errors_are_one_line():
     assert done.stderr.strip().count("\n") == 0 and "--c" in done.stderr
 
 
-STIFF_PEAK = pytest.mark.xfail(
-    strict=True, reason="on stiff ground the fastest gait is c = 0.17, where the controller's tripod groups lift "
-    "together; at 0.19 they spread and the stance legs' mean stroke is slower (benchmarks/emulator_tripod_support.py, "
-    "RESULTS-emulator-energy.md)")
+#: The paper's three gaits, and the order each ground ranks them in (paper, section IV).
+PAPER_GAITS = {"wave": 0.04, "tetrapod": 0.06, "tripod": 0.19}
+PAPER_ORDER = {
+    "stiff": ("tripod", "tetrapod", "wave"),
+    "vegetated": ("tripod", "tetrapod", "wave"),
+    "rough": ("tetrapod", "wave", "tripod"),
+    "loose": ("wave", "tetrapod", "tripod"),
+}
 
 
 @needs_controller
-@pytest.mark.parametrize(
-    "group, better, worse",
-    [
-        # the paper's three gaits (wave 0.04, tetrapod 0.06, tripod 0.19) in the paper's order on each ground
-        ("stiff", 0.19, 0.04), ("stiff", 0.19, 0.06), ("vegetated", 0.19, 0.04), ("vegetated", 0.19, 0.06),
-        ("loose", 0.04, 0.06), ("loose", 0.04, 0.19), ("rough", 0.06, 0.04), ("rough", 0.06, 0.19),
-        # against their neighbours in the sweep
-        ("rough", 0.06, 0.07), ("rough", 0.06, 0.17), pytest.param("stiff", 0.19, 0.17, marks=STIFF_PEAK),
-    ],
-)
-def test_the_right_gait_wins_on_each_ground(group, better, worse):
+@pytest.mark.parametrize("group", sorted(PAPER_ORDER))
+def test_each_ground_ranks_the_papers_three_gaits_as_the_paper(group):
+    """Decided (issue 13): stiff and vegetated peak at c = 0.17, not 0.19, over the whole sweep (the
+    controller's delay lines are fixed in steps, RESULTS-emulator-energy.md); among the three gaits
+    the order is the paper's on every ground."""
     energy = {}
-    for c in (better, worse):
+    for gait, c in PAPER_GAITS.items():
         trace = controller_trace(c, 200 + int(12.0 / 0.0372))
-        energy[c], _ = measure(Trace(trace.cpg0[200:], trace.commands[200:]), Course.uniform(group))
-    assert energy[better] is not None
-    assert energy[worse] is None or energy[better] < energy[worse]
+        energy[gait], _ = measure(Trace(trace.cpg0[200:], trace.commands[200:]), Course.uniform(group))
+    ranked = sorted(energy, key=lambda g: math.inf if energy[g] is None else energy[g])
+    assert tuple(ranked) == PAPER_ORDER[group], energy
+
+
+@needs_controller
+@pytest.mark.parametrize("group, best", [("loose", 0.04), ("rough", 0.06)])
+def test_loose_and_rough_pick_the_papers_c_over_the_whole_sweep(group, best):
+    result = sweep(group, parse_c_range("0.02:0.20:0.01"), seconds=24.0)
+    assert result["best_c"] == best, result["points"]
 
 
 @needs_controller

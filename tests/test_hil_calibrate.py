@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -18,10 +21,39 @@ def test_parse_range_is_inclusive() -> None:
             parse_range(bad)
 
 
-def test_energy_per_metre_is_paper_eq_1() -> None:
-    p = energy_point(0.19, np.full(100, 2.0), 0.5)  # 2 A · 5 V · 3.72 s / 0.5 m
-    assert p.energy_J_per_m == pytest.approx(2.0 * 5.0 * 3.72 / 0.5)
-    assert energy_point(0.19, np.full(100, 2.0), 0.0).energy_J_per_m is None
+def test_energy_per_metre_is_paper_eq_1_over_the_steady_whole_cycles() -> None:
+    steps = 500
+    current = np.full(steps, 2.0)
+    current[:100] = 6.0  # the start-up: excluded
+    x = np.arange(steps + 1) * 0.004
+    p = energy_point(0.19, current, x, list(range(0, steps, 30)))
+    assert p.energy_J_per_m == pytest.approx(2.0 * 5.0 * 0.0372 / 0.004)
+    assert p.distance_m == pytest.approx(0.004 * 270) and p.current_A == pytest.approx(2.0)
+    # the robot: the typed distance is the whole walk's
+    rig = energy_point(0.19, np.full(100, 2.0), None, [], distance_m=0.5)
+    assert rig.energy_J_per_m == pytest.approx(2.0 * 5.0 * 3.72 / 0.5)
+
+
+def test_a_walk_too_short_to_measure_is_refused_with_the_reason() -> None:
+    steps = int(5.0 / 0.0372)  # `calibrate --duration 5`: the transient alone is 7.1 s
+    with pytest.raises(CalibrationError, match=r"too short to measure: 0 whole cycle\(s\).*needs 2.*--duration"):
+        energy_point(0.08, np.full(steps, 2.0), np.arange(steps + 1) * 0.004, list(range(0, steps, 30)))
+    with pytest.raises(CalibrationError, match=r"walked 0.0 cm .*needs 5 cm"):
+        energy_point(0.08, np.full(500, 2.0), np.zeros(501), list(range(0, 500, 30)))
+    with pytest.raises(CalibrationError, match="too short"):
+        energy_point(0.08, np.full(100, 2.0), None, [], distance_m=0.01)
+
+
+def test_calibrate_cli_refuses_a_5_s_walk(tmp_path) -> None:
+    """The issue's case: 5 s walked 1 cm after the transient and wrote c = 0.08 for rough ground."""
+    done = subprocess.run(
+        [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "calibrate", "--emulator",
+         "--group", "rough", "--c", "0.08", "--duration", "5", "--out", str(tmp_path / "g.toml")],
+        capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1
+    assert done.stderr.strip().count("\n") == 0, done.stderr
+    assert "too short to measure" in done.stderr and "whole cycle" in done.stderr
+    assert not (tmp_path / "g.toml").exists()
 
 
 def test_best_picks_the_least_energy_and_needs_one() -> None:

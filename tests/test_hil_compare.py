@@ -1,0 +1,103 @@
+"""amos-hil compare: the course's energy per metre per table, the saving, its scenario key and check."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amos.gait import load_gait_table
+from hil.assertions import Observation, saving_check
+from hil.compare import (
+    FIXED_DURATION_FACTOR, CompareError, Comparison, RunEnergy, SegmentEnergy, course_energy, fixed_scenario,
+)
+from hil.scenario import ScenarioError, parse_scenario
+
+COURSE = {"duration_s": 10.0, "camera": {"images": "none"},
+          "segment": [{"terrain": "sand", "length_m": 0.4, "gait": "wave"},
+                      {"terrain": "floor", "length_m": 10.0, "gait": "tripod"}]}
+
+
+def test_adaptive_saving_min_is_a_fraction() -> None:
+    doc = dict(COURSE, expect={"adaptive_saving_min": 0.05})
+    assert parse_scenario(doc).expect.adaptive_saving_min == 0.05
+    assert parse_scenario(COURSE).expect.adaptive_saving_min is None
+    for bad in (1.5, "5 %", True):
+        with pytest.raises(ScenarioError, match="expect.adaptive_saving_min"):
+            parse_scenario(dict(COURSE, expect={"adaptive_saving_min": bad}), "bad.toml")
+
+
+def _obs(x_after: np.ndarray, current: np.ndarray, decisions) -> Observation:
+    return Observation(foot=np.ones((len(current), 6)), current_A=current, decisions=tuple(decisions),
+                       summary={}, x_m=x_after)
+
+
+def test_course_energy_is_sum_of_energy_over_sum_of_distance_on_the_same_stretch() -> None:
+    scenario = parse_scenario(COURSE)
+    steps = 300
+    x_after = np.arange(1, steps + 1) * 0.004  # 0.4 m after 100 steps
+    current = np.where(np.arange(steps) < 100, 4.0, 1.0)
+    run = course_energy("adaptive", scenario, _obs(x_after, current, [(0, "tripod", 0.19), (40, "wave", 0.04)]),
+                        x_end_m=0.8)
+    sand, floor = run.segments
+    assert (sand.terrain, sand.gait, floor.gait) == ("sand", "wave", "wave")
+    assert sand.distance_m == pytest.approx(0.4) and floor.distance_m == pytest.approx(0.4)
+    assert sand.energy_J_per_m == pytest.approx(4.0 * 5 * 0.0372 / 0.004)
+    assert run.energy_J_per_m == pytest.approx((4.0 + 1.0) * 5 * 0.0372 * 100 / 0.8)  # not the mean of the two
+    with pytest.raises(CompareError, match="short of the 2.00 m"):
+        course_energy("wave", scenario, _obs(x_after, current, []), x_end_m=2.0)
+
+
+def test_fixed_runs_map_every_group_to_one_gait(tmp_path: Path) -> None:
+    scenario = parse_scenario(dict(COURSE, expect={"adaptive_saving_min": 0.05}))
+    fixed = fixed_scenario(scenario, "tetrapod", tmp_path)
+    table = load_gait_table(fixed.gait_table_path())
+    base = load_gait_table(None)
+    assert set(table.groups) == set(base.groups) and set(table.groups.values()) == {base.gaits["tetrapod"]}
+    assert fixed.camera.images == "none" and fixed.seed == scenario.seed and fixed.segments == scenario.segments
+    assert fixed.duration_s == scenario.duration_s * FIXED_DURATION_FACTOR
+    assert fixed.expect.adaptive_saving_min is None  # no recursion
+
+
+def _run(table: str, joules: float) -> RunEnergy:
+    return RunEnergy(table, (SegmentEnergy("floor", table, joules / 2, 2.0, joules),))
+
+
+def test_the_saving_is_against_the_best_fixed_gait_and_its_check_can_fail() -> None:
+    comparison = Comparison("c", (_run("adaptive", 170), _run("tripod", 200), _run("tetrapod", 400), _run("wave", 300)))
+    assert comparison.best_fixed.table == "tripod" and comparison.saving == pytest.approx(0.15)
+    assert saving_check(comparison, 0.10).passed
+    failed = saving_check(comparison, 0.20)
+    assert not failed.passed and "saving 15.0%, need ≥ 20.0%" in failed.detail
+
+
+def test_compare_cli_json_without_a_camera_adaptive_is_the_tripod(tmp_path: Path) -> None:
+    """No camera: the adaptive stack never leaves the table's default (tripod), so it must equal the
+    fixed tripod over the same stretch, and the wave and tetrapod cost more on sand's neighbour floor."""
+    course = tmp_path / "short.toml"
+    course.write_text('duration_s = 9.0\nseed = 3\n[camera]\nimages = "none"\n'
+                      '[[segment]]\nterrain = "floor"\nlength_m = 0.3\ngait = "tripod"\n'
+                      '[[segment]]\nterrain = "sand"\nlength_m = 10.0\ngait = "wave"\n', encoding="utf-8")
+    chart = tmp_path / "chart.png"
+    done = subprocess.run(
+        [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "compare", str(course),
+         "--json", "--runs", str(tmp_path / "runs"), "--plot", str(chart)],
+        capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert set(result) == {"scenario", "runs", "saving"} and result["scenario"] == "short"
+    assert [r["table"] for r in result["runs"]] == ["adaptive", "tripod", "tetrapod", "wave"]
+    for run in result["runs"]:
+        assert set(run) == {"table", "energy_J_per_m", "distance_m", "segments"}
+        assert [set(s) for s in run["segments"]] == [{"terrain", "gait", "energy_J_per_m", "distance_m"}] * 2
+        assert run["distance_m"] == pytest.approx(result["runs"][0]["distance_m"], abs=0.01)
+    energy = {r["table"]: r["energy_J_per_m"] for r in result["runs"]}
+    assert energy["adaptive"] == pytest.approx(energy["tripod"], rel=0.01)
+    assert result["saving"] == pytest.approx(0.0, abs=0.01)
+    assert [s["gait"] for s in result["runs"][3]["segments"]] == ["wave", "wave"]
+    assert chart.is_file() and chart.stat().st_size > 10_000
