@@ -15,8 +15,10 @@ def progress(items: Iterable[T], what: str, stream: IO[str] | None = None) -> It
     """Yield items, drawing a progress line on stream (default stderr) only when it is a terminal."""
     stream = sys.stderr if stream is None else stream
     items = list(items)
-    bar = tqdm(items, desc=what, total=len(items), file=stream, bar_format=_FORMAT,
-               disable=not _is_terminal(stream), leave=False, mininterval=0)
+    if not _is_terminal(stream):
+        yield from items
+        return
+    bar = tqdm(items, desc=what, total=len(items), file=stream, bar_format=_FORMAT, leave=False, mininterval=0)
     try:
         yield from bar
     finally:

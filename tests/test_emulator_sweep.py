@@ -113,6 +113,7 @@ def test_each_ground_ranks_the_papers_three_gaits_as_the_paper(group):
 
 
 @needs_controller
+@pytest.mark.timeout(1800)  # 19 points of 28 simulated seconds: 2-3 min on an idle 2-core box
 @pytest.mark.parametrize("group, best", [("loose", 0.04), ("rough", 0.06)])
 def test_loose_and_rough_pick_the_papers_c_over_the_whole_sweep(group, best):
     result = sweep(group, parse_c_range("0.02:0.20:0.01"), seconds=24.0)

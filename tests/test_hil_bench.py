@@ -18,7 +18,7 @@ def _check(result) -> None:
     assert result.passed, "; ".join(f"{c.name}: {c.detail}" for c in result.evaluation.failures)
 
 
-@pytest.mark.parametrize("name", ["fig12a", "fig12b", "misclassification"])
+@pytest.mark.parametrize("name", ["fig12a", "fig12b", "mixed", "misclassification"])
 def test_course(hil_run, name: str) -> None:
     result = hil_run(SCENARIOS / f"{name}.toml")
     _check(result)
