@@ -177,11 +177,19 @@ def _observation(result: Any) -> Any:
     return observation_from(read_capture(result.capture), read_truth(result.run_dir / "truth.jsonl"), result.summary)
 
 
+def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path | None) -> Any:
+    from hil.runner import run_scenario
+
+    result = run_scenario(run, runs_dir=work, model=model, data=data)
+    if result.evaluation.outcome != "ok":
+        raise CompareError(f"the {table} run stopped early ({result.evaluation.outcome}: "
+                           f"{result.summary.get('stop_reason', '?')}); see {result.capture}")
+    return _observation(result)
+
+
 def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | None = None, data: Path | None = None,
             adaptive_obs: Any = None) -> Comparison:
     """Walk the adaptive stack (unless its observation is given) and each fixed gait; measure the stretch."""
-    from hil.runner import run_scenario
-
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     plain = dataclasses.replace(scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
@@ -192,13 +200,13 @@ def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | No
     x_end = _reach(adaptive_obs) if adaptive_obs is not None else 0.0
     for table in progress(tables, f"compare {scenario.name}"):
         run = plain if table == "adaptive" else fixed_scenario(scenario, table, work)
-        observed[table] = _observation(run_scenario(run, runs_dir=work, model=model, data=data))
+        observed[table] = _walk(run, table, work, model, data)
         reach = _reach(observed[table])
         if table != "adaptive" and reach < x_end:  # slower than FIXED_DURATION_FACTOR allowed for: once more, longer
             longer = dataclasses.replace(run, duration_s=run.duration_s * RETRY_MARGIN * x_end / max(reach, 0.05))
             log.warning("%s: the %s run walked %.2f of %.2f m; walking %.0f s", scenario.name, table, reach, x_end,
                         longer.duration_s)
-            observed[table] = _observation(run_scenario(longer, runs_dir=work, model=model, data=data))
+            observed[table] = _walk(longer, table, work, model, data)
         x_end = _reach(observed["adaptive"])
     runs = tuple(course_energy(t, scenario, observed[t], x_end) for t in ("adaptive", *FIXED_GAITS))
     return Comparison(scenario.name, runs, work)
@@ -212,6 +220,9 @@ def with_saving_check(evaluation: Any, scenario: Scenario, obs: Any, *, port: st
     if port is not None:
         log.warning("%s: adaptive_saving_min not checked: it needs the emulator's ground truth", scenario.name)
         return evaluation
+    if evaluation.outcome != "ok":
+        check = Check("adaptive saving", False, f"not compared: the adaptive run stopped early ({evaluation.outcome})")
+        return dataclasses.replace(evaluation, checks=(*evaluation.checks, check))
     try:
         check = saving_check(compare(scenario, runs_dir=runs_dir, model=model, data=data, adaptive_obs=obs),
                              scenario.expect.adaptive_saving_min)
