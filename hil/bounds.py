@@ -147,7 +147,7 @@ def write_bounds(path: Path, calibrations: dict[tuple[str, str], Calibration]) -
         line = (f"energy_J_per_m = [{lo:g}, {hi:g}]  # amos-hil bounds: {cal.mean:.1f} J/m ± "
                 f"{100 * cal.tolerance:.0f} % (seeds {','.join(map(str, cal.seeds))})")
         body = _BOUND.sub(line, part) if _BOUND.search(part) else re.sub(
-            r"(?m)^(gait\s*=.*)$", lambda m: m.group(1) + "\n" + line, part, count=1)
+            r"(?m)^(gait\s*=.*)$", lambda m, line=line: m.group(1) + "\n" + line, part, count=1)
         parts[k] = body
     path.write_text("".join(parts), encoding="utf-8")
     load_scenario(path)  # what we wrote must read back
