@@ -100,3 +100,15 @@ def test_compare_cli_json_without_a_camera_adaptive_is_the_tripod(tmp_path: Path
     assert result["saving"] == pytest.approx(0.0, abs=0.01)
     assert [s["gait"] for s in result["runs"][3]["segments"]] == ["wave", "wave"]
     assert chart.is_file() and chart.stat().st_size > 10_000
+
+
+def test_the_figures_and_the_mixed_course_demand_a_saving() -> None:
+    from amos.vision.groups import TERRAIN_GROUPS
+    from hil.scenario import load_scenario
+
+    scenarios = Path(__file__).resolve().parents[1] / "hil" / "scenarios"
+    for name in ("fig12a", "fig12b", "mixed"):
+        saving = load_scenario(scenarios / f"{name}.toml").expect.adaptive_saving_min
+        assert saving is not None and 0 < saving < 1, name
+    mixed = load_scenario(scenarios / "mixed.toml")
+    assert {s.group for s in mixed.segments} == set(TERRAIN_GROUPS.values())
