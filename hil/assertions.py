@@ -26,10 +26,14 @@ Definitions:
   first segment's gait check covers it;
 - a segment's observed gait: the majority label of its cycles once settled,
   i.e. after the transition into it settled and before the next switch;
-- energy per metre (paper eq. 1): Σ I·5 V·Δt over the span / distance walked
-  in it, with I the stack's decoded current; with marks the distance is the
-  segment's length, so the last segment needs a mark at its end (a mark
-  after the last boundary) to be measured.
+- energy per metre (paper eq. 1): Σ I·5 V·Δt / distance, with I the stack's
+  decoded current. With the emulator's truth it is ``emulator.energy.measure``,
+  as the sweep and calibrate measure it: over whole gait cycles of the
+  segment's steady stretch (after the start-up transient of the walk or of the
+  gait switch before it, up to the next switch or the segment's end), while all
+  six feet stand on the segment's ground (FEET_REACH_M inside its boundaries).
+  With marks, over the marked span, the distance is the segment's length, so
+  the last segment needs a mark at its end (a mark after the last boundary).
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from amos.control import CONTROL_PERIOD_S
+from emulator.energy import FEET_REACH_M, SUPPLY_V, measure, steady_from
 from hil.analysis import (
     LEG_NAMES,
     UNKNOWN,
@@ -54,7 +59,6 @@ from hil.analysis import (
 )
 from hil.scenario import Scenario
 
-SUPPLY_V = 5.0
 
 
 @dataclass(frozen=True)
@@ -188,15 +192,30 @@ def crossing_steps(x_m: np.ndarray, boundaries_m: Sequence[float]) -> list[int |
     return out
 
 
-def _energy(obs: Observation, a: int, b: int, marked_m: float | None) -> tuple[float | None, float | None]:
-    """(distance, J/m) over steps [a, b): the truth's distance, else marked_m (a span between marks)."""
-    if b - a < 2:
+def _energy(obs: Observation, a: int, b: int, marked_m: float | None, switch_steps: Sequence[int],
+            cycles: Sequence[Any]) -> tuple[float | None, float | None]:
+    """(distance m, J/m) of segment steps [a, b): the truth's steady stretch, else the marked span."""
+    if obs.x_m is None:
+        return _marked_energy(obs, a, b, marked_m)
+    x = np.concatenate([[0.0], obs.x_m])
+    n = len(obs.current_A)
+    if a > 0:  # all six feet on the segment's ground: FEET_REACH_M inside each boundary the body crossed
+        a = int(np.argmax(x >= x[a] + FEET_REACH_M)) if x[-1] >= x[a] + FEET_REACH_M else n
+    if b < n:
+        b = int(np.argmax(x >= x[b] - FEET_REACH_M))
+    changes = [0, *sorted(switch_steps), n]
+    stretches = [(max(a, steady_from(lo, period_s=obs.period_s)), min(b, hi)) for lo, hi in zip(changes, changes[1:])]
+    lo, hi = max(stretches, key=lambda s: s[1] - s[0])
+    m = measure(obs.current_A, x, [c.start for c in cycles], lo, hi, obs.period_s)
+    return (m.distance_m if m.cycles else None), m.energy_J_per_m
+
+
+def _marked_energy(obs: Observation, a: int, b: int, marked_m: float | None) -> tuple[float | None, float | None]:
+    """(distance, J/m) over the marked span [a, b) of a segment ``marked_m`` long (None: not marked at its end)."""
+    if b - a < 2 or marked_m is None:
         return None, None
     joules = float(np.sum(obs.current_A[a:b]) * SUPPLY_V * obs.period_s)
-    dist = float(obs.x_m[b - 1] - obs.x_m[a]) if obs.x_m is not None else marked_m
-    if dist is None:
-        return None, None
-    return dist, (joules / dist if dist > 0.01 else None)
+    return marked_m, (joules / marked_m if marked_m > 0.01 else None)
 
 
 def _stuck_legs(analysis: GaitAnalysis, from_step: int) -> tuple[str, ...]:
@@ -365,7 +384,8 @@ def measure_segment(ctx: _Context, i: int, span: tuple[int, int, bool], settled_
     observed = counts.most_common(1)[0][0] if inside else UNKNOWN
     steps = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
     duty = float(ctx.analysis.contact[steps].mean()) if steps.size else None
-    dist, e_per_m = _energy(ctx.obs, a, b, seg.length_m if left else None)
+    dist, e_per_m = _energy(ctx.obs, a, b, seg.length_m if left else None, [s for s, _, _ in ctx.switches],
+                            ctx.analysis.cycles)
     period = ctx.obs.period_s
     return SegmentResult(seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist,
                          len(inside)), counts
@@ -496,3 +516,12 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
     crossings = tuple(ctx.seg_start[1:-1]) if ctx.seg_start is not None else ()
     return Evaluation(tuple(c for c in checks if c is not None), tuple(segments), tuple(transitions), loop,
                       outcome, ctx.analysis, crossings)
+
+
+def saving_check(comparison: Any, saving_min: float) -> Check:
+    """``[expect] adaptive_saving_min``: adaptive's energy per metre over the course (a hil.compare.Comparison)
+    at least saving_min below the best fixed gait's."""
+    adaptive, best = comparison.adaptive, comparison.best_fixed
+    return Check("adaptive saving", comparison.saving >= saving_min,
+                 f"adaptive {adaptive.energy_J_per_m:.1f} J/m, best fixed ({best.table}) {best.energy_J_per_m:.1f} J/m "
+                 f"over {adaptive.distance_m:.2f} m: saving {comparison.saving:.1%}, need ≥ {saving_min:.1%}")

@@ -212,8 +212,12 @@ def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Pat
 
 
 def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
-               rig: Rig | None, phases: dict[str, float]) -> tuple[Evaluation, Path, Path, str]:
-    """Evaluate the run; (evaluation, merged capture, gait diagram, where the boundaries came from)."""
+               rig: Rig | None, phases: dict[str, float], inputs: tuple[Path | None, Path | None] = (None, None),
+               ) -> tuple[Evaluation, Path, Path, str]:
+    """Evaluate the run; (evaluation, merged capture, gait diagram, where the boundaries came from).
+
+    inputs: the run's (model, data), for the fixed-gait walks of ``adaptive_saving_min``.
+    """
     from amos.capture import read_capture
 
     t = time.perf_counter()
@@ -229,6 +233,12 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
         obs = dataclasses.replace(obs, marks=steps)
         records = mark_records(scenario, marks, steps)
     evaluation = evaluate(scenario, obs)
+    if scenario.expect.adaptive_saving_min is not None:  # walks the fixed gaits too (hil.compare)
+        from hil.compare import with_saving_check
+
+        model, data = inputs
+        evaluation = with_saving_check(evaluation, scenario, obs, port=None if rig is None else rig.port,
+                                       runs_dir=run_dir, model=model, data=data)
     capture = merge_capture(stack_capture, run_dir / "capture.mcap", truth, checks_record(evaluation),
                             {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower(),
                              # the scenario's text, so that `amos-hil replay` can check the capture alone
@@ -278,7 +288,7 @@ def run_scenario(
         summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases)
     else:
         summary, truth = _rig_run(scenario, rig, args, phases), []
-    evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases)
+    evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases, (model, data))
     return BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
                        {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
 
