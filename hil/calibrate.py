@@ -28,6 +28,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from amos.control import CONTROL_PERIOD_S
 from emulator import energy
 from emulator.progress import progress
 from hil.errors import HilError
@@ -83,13 +84,13 @@ def energy_point(c: float, current_A: np.ndarray, x_m: np.ndarray | None, cycle_
             raise CalibrationError(f"c={c:g}: a walk of {distance_m} m is too short to measure "
                                    f"(needs {energy.MIN_DISTANCE_M:g} m); use a longer --duration")
         joules, _ = energy.span_energy(current_A, np.zeros(len(current_A) + 1), 0, len(current_A))
-        seconds = len(current_A) * energy.CONTROL_PERIOD_S
+        seconds = len(current_A) * CONTROL_PERIOD_S
         return Point(c, joules / (energy.SUPPLY_V * seconds), distance_m, seconds, joules / distance_m)
     first = energy.steady_from(0)
     m = energy.measure(current_A, x_m, cycle_starts, first, len(current_A))
     if m.energy_J_per_m is None:
         raise CalibrationError(f"c={c:g}: the walk is too short to measure: {m.reason}; use a longer --duration "
-                               f"(the start-up transient alone is {first * energy.CONTROL_PERIOD_S:.1f} s)")
+                               f"(the start-up transient alone is {first * CONTROL_PERIOD_S:.1f} s)")
     return Point(c, m.mean_current_A, m.distance_m, m.seconds, m.energy_J_per_m)
 
 

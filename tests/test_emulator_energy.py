@@ -47,10 +47,10 @@ def test_too_short_walks_say_why() -> None:
 
 
 def test_the_delay_line_is_the_controllers() -> None:
-    from amos.control import controller
+    from amos.control import CONTROL_PERIOD_S, controller
 
-    assert energy.DELAY_STEPS == max(controller._CTR_DELAY + controller._TC_DELAY + controller._FTI_DELAY)
-    assert energy.CONTROL_PERIOD_S == pytest.approx(__import__("amos.control", fromlist=["x"]).CONTROL_PERIOD_S)
+    assert energy.DELAY_STEPS == max(controller.CTR_DELAY_STEPS + controller._TC_DELAY + controller._FTI_DELAY)
+    assert energy.CONTROL_PERIOD_S == pytest.approx(CONTROL_PERIOD_S)
 
 
 def test_progress_is_silent_when_piped_and_shown_on_a_terminal() -> None:
