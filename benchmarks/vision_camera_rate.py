@@ -155,7 +155,7 @@ def breakdown(models: dict[str, TerrainClassifier], frames: list[np.ndarray], re
         keypoints = float(np.median([len(model.pipeline_.named_steps["features"].extract(f)) for f in frames]))
         row = {"config": name, "keypoints": keypoints, **{k: round(v, 2) for k, v in cpu.items()}}
         row["words"] = round(cpu["words"] - cpu["features step"], 2)
-        row["svm"] = round(cpu["svm"] - cpu["words"] - cpu["features step"], 2)
+        row["svm"] = round(cpu["svm"] - cpu["words"], 2)
         row["n_support"] = int(model.pipeline_.named_steps["svm"].support_vectors_.shape[0])
         print(json.dumps({"breakdown": row}), flush=True)
         rows.append(row)
