@@ -96,8 +96,8 @@ def _run_dir(base: Path, name: str) -> Path:
     raise RunnerError(f"cannot create a run folder under {base}")
 
 
-def stack_args(scenario: Scenario, record: Path, clock: str) -> list[str]:
-    """The stack's command-line arguments for a scenario, before the port and camera."""
+def stack_args(scenario: Scenario, record: Path, clock: str, live: str | None = None) -> list[str]:
+    """The stack's command-line arguments for a scenario, before the port and camera (live: ``--live``)."""
     args = [
         "--duration", f"{scenario.duration_s:g}", "--clock", clock,
         "--frame-every", str(scenario.frame_every), "--record", str(record),
@@ -109,6 +109,8 @@ def stack_args(scenario: Scenario, record: Path, clock: str) -> list[str]:
         args += ["--classifier-timeout", f"{LOCKSTEP_CLASSIFIER_TIMEOUT_S:g}"]
     if scenario.gait_table_path() is not None:
         args += ["--gaits", str(scenario.gait_table_path())]
+    if live is not None:
+        args += ["--live", live]
     return args
 
 
@@ -262,15 +264,21 @@ def run_scenario(
     clock: str = "realtime",
     marks: Path | None = None,
     operator: Operator | None = None,
+    live: str | None = None,
 ) -> BenchResult:
     """Run one scenario end to end (see the module docstring) and evaluate it.
 
     data: the terrain image folder for ``images = "auto"`` (default: see terrain_data).
     With port: camera, model, clock, marks and operator as in Rig; a scenario
-    that needs the emulator raises ScenarioSkipped.
+    that needs the emulator raises ScenarioSkipped. live: the stack serves its
+    topics to Foxglove there while it runs (``amos run --live``).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
+    if live is not None:
+        from amos.capture.live import parse_live_address
+
+        parse_live_address(live)  # a bad address is an error before anything starts
     rig = Rig(port, camera, model, clock, marks, operator) if port is not None else None
     if rig is not None and scenario.needs_emulator:
         raise ScenarioSkipped(scenario.name, scenario.requires_reason)
@@ -283,7 +291,7 @@ def run_scenario(
     t0 = time.perf_counter()
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)
-    args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock)
+    args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock, live)
     if rig is None:
         summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases)
     else:
@@ -315,6 +323,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help=f"terrain image folder <class>/<image> (default ${DATA_ENV}, else ../shared/data/terrain; "
                         "missing: generated textures)")
     p.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="folder for run captures (default runs/)")
+    p.add_argument("--live", metavar="[HOST:]PORT",
+                   help="serve the stack's topics to Foxglove over WebSocket while it runs (host default "
+                        "127.0.0.1; 0.0.0.0:PORT serves other machines)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_main)
 
@@ -325,7 +336,7 @@ def _main(args: argparse.Namespace) -> int:
     try:
         result = run_scenario(args.scenario, port=args.port, runs_dir=args.runs, model=args.model,
                               camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
-                              operator=operator)
+                              operator=operator, live=args.live)
     except ScenarioSkipped as exc:
         if args.json:
             print(json.dumps({"scenario": exc.scenario, "skipped": exc.reason}, indent=2))
