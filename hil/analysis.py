@@ -76,12 +76,11 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
-from amos.control import CONTROL_PERIOD_S, CTR_DELAY_STEPS, LEG_NAMES
+from amos.control import CTR_DELAY_STEPS, LEG_NAMES
 from hil.errors import HilError
 
 #: The leg with delay 0: its lift-offs start the cycles.
@@ -477,56 +476,3 @@ def synthesize(
     if flicker_rate:
         contact ^= rng.random(contact.shape) < flicker_rate
     return contact
-
-
-def plot_gait_diagram(
-    contact: np.ndarray,
-    path: str | Path,
-    *,
-    period_s: float = CONTROL_PERIOD_S,
-    title: str = "",
-    segments: Sequence[tuple[float, str]] = (),
-    cycles: Sequence[Cycle] = (),
-    events: Sequence[tuple[float, str]] = (),
-) -> Path:
-    """Write a gait diagram PNG: black bars where a foot is off the ground (swing).
-
-    contact: bool (T, 6). segments: (start time s, terrain) shaded bands;
-    cycles: labelled along the top; events: (time s, text) vertical markers.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    contact = np.asarray(contact, dtype=bool)
-    t_end = len(contact) * period_s
-    fig, ax = plt.subplots(figsize=(min(max(8.0, t_end / 3), 40.0), 3.2))
-    order = ["R0", "R1", "R2", "L0", "L1", "L2"]
-    for row, leg in enumerate(order):
-        col = ~contact[:, LEG_NAMES.index(leg)]
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], col.astype(np.int8), [0]))))
-        bars = [(a * period_s, (b - a) * period_s) for a, b in zip(edges[::2], edges[1::2])]
-        ax.broken_barh(bars, (row - 0.4, 0.8), facecolors="black")
-    colours = {"tripod": "tab:green", "tetrapod": "tab:orange", "wave": "tab:blue", UNKNOWN: "tab:red"}
-    for i, (start, terrain) in enumerate(segments):
-        stop = segments[i + 1][0] if i + 1 < len(segments) else t_end
-        ax.axvspan(start, stop, color="0.9" if i % 2 else "0.8", zorder=0)
-        ax.text(start, -1.4, terrain, fontsize=8, va="center")
-    for c in cycles:
-        ax.plot([c.start * period_s, c.stop * period_s], [5.8, 5.8], color=colours.get(c.gait, "k"), lw=4)
-    for t, text in events:
-        ax.axvline(t, color="tab:purple", lw=1)
-        ax.text(t, 6.4, text, fontsize=7, color="tab:purple", rotation=0)
-    ax.set_yticks(range(6), order)
-    ax.set_ylim(6.8, -1.9)
-    ax.set_xlim(0, t_end)
-    ax.set_xlabel("time (s)   black: foot off the ground; top bar: cycle label "
-                  "(green tripod, orange tetrapod, blue wave, red unknown)")
-    if title:
-        ax.set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path

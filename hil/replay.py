@@ -83,7 +83,7 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
         raise TriageError(f"{capture.path}: no control steps recorded, nothing to check")
     evaluation = evaluate(sc, obs)
     if diagram is not None:
-        from hil.analysis import plot_gait_diagram
+        from hil.gait_diagram import plot_gait_diagram
 
         plot_gait_diagram(
             evaluation.analysis.contact, diagram, title=f"{sc.name} (replay): {sc.description}",

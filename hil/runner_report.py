@@ -109,7 +109,7 @@ def checks_record(evaluation: Evaluation) -> dict[str, Any]:
 
 def draw_diagram(scenario: Scenario, evaluation: Evaluation, path: Path) -> Path:
     """The run's gait diagram with its segment starts and gait switches."""
-    from hil.analysis import plot_gait_diagram
+    from hil.gait_diagram import plot_gait_diagram
 
     segments = [(s.start_s, s.terrain) for s in evaluation.segments if s.start_s is not None]
     events = [(t.at_s, f"→{t.to_gait}") for t in evaluation.transitions]

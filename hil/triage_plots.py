@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -44,62 +43,22 @@ def _switch_events(run: RunData) -> list[tuple[float, str]]:
 
 
 def plot_gait(run: RunData, analysis: Any, path: Path) -> Path:
-    """Gait diagram: swing bars (foot off the ground) per leg, coloured by their cycle's gait label.
+    """The gait diagram (hil.gait_diagram) of a capture: shading the ground truth terrain under
+    the body, a top strip with the gait the stack commanded (from c), purple lines at switches."""
+    from hil.gait_diagram import plot_gait_diagram
 
-    Top strip: the gait the stack commanded (from c); shading: ground truth
-    terrain under the body; purple lines: gait switches. Cycles and labels
-    are the bench's (hil.analysis), not recomputed here.
-    """
-    plt = _pyplot()
-    from matplotlib.patches import Patch
-
-    from hil.analysis import LEG_NAMES
-
-    contact = np.asarray(analysis.contact, dtype=bool)
-    n = len(contact)
-    p = CONTROL_PERIOD_S
-    t_end = n * p
-    label = np.full(n, "", dtype=object)
-    for c in analysis.cycles:
-        label[c.start : c.stop] = c.gait
-    fig, ax = plt.subplots(figsize=(min(max(10.0, t_end / 2.5), 40.0), 3.8))
-    bands = _terrain_bands(run)
-    for i, (start, terrain) in enumerate(bands):
-        stop = bands[i + 1][0] if i + 1 < len(bands) else t_end
-        ax.axvspan(start, stop, color="0.93" if i % 2 else "0.85", zorder=0)
-        ax.text(start + 0.05, 6.55, terrain, fontsize=8, va="center")
-    for row, leg in enumerate(LEG_NAMES):
-        swing = ~contact[:, row]
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], swing.astype(np.int8), [0]))))
-        for a, b in zip(edges[::2], edges[1::2]):
-            colour = _GAIT_COLOURS.get(label[a], "0.35") if label[a] else "0.35"
-            ax.broken_barh([(a * p, (b - a) * p)], (row - 0.4, 0.8), facecolors=colour)
     names = run.gait_names()
+    commanded = []
     if np.isfinite(run.c).any():
         edges = np.flatnonzero(np.diff(run.c) != 0) + 1
-        for a, b in zip(np.concatenate(([0], edges)), np.concatenate((edges, [n]))):
-            if not math.isfinite(run.c[a]):
-                continue
-            gait = names.get(float(run.c[a]), "")
-            ax.broken_barh([(a * p, (b - a) * p)], (-1.3, 0.5), facecolors=_GAIT_COLOURS.get(gait, "0.6"))
-            if (b - a) * p > 0.04 * t_end:  # room for the label
-                ax.text(a * p + 0.05, -1.05, f"{gait or '?'} c={run.c[a]:g}", fontsize=7, va="center", color="w")
-    for t, text in _switch_events(run):
-        ax.axvline(t, color="tab:purple", lw=1)
-    ax.set_yticks([-1.05, *range(6)], ["commanded", *LEG_NAMES])
-    ax.set_ylim(6.9, -1.5)
-    ax.set_xlim(0, t_end)
-    ax.set_xlabel("time (s)")
-    handles = [Patch(color=c, label=g) for g, c in _GAIT_COLOURS.items()] + [Patch(color="0.35", label="no cycle")]
-    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, title="swing bars",
-              title_fontsize=7)
+        for a, b in zip(np.concatenate(([0], edges)), np.concatenate((edges, [len(run.c)]))):
+            if math.isfinite(run.c[a]):
+                gait = names.get(float(run.c[a]), "?")
+                commanded.append((a * CONTROL_PERIOD_S, b * CONTROL_PERIOD_S, f"{gait} c={run.c[a]:g}"))
     name = run.metadata.get("scenario", "") or run.capture.path.stem
-    ax.set_title(f"{name}: gait diagram (bars: foot off the ground), {analysis.gait} over "
-                 f"{len(analysis.cycles)} cycles {dict(Counter(analysis.labels))}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return plot_gait_diagram(analysis.contact, path, title=f"{name}: gait diagram, {analysis.gait}",
+                             segments=_terrain_bands(run), cycles=analysis.cycles, events=_switch_events(run),
+                             commanded=commanded)
 
 
 def _class_series(values: list[str | None], order: list[str]) -> np.ndarray:

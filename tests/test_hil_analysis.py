@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from amos.control import Controller, stance_mask
+from hil.gait_diagram import plot_gait_diagram
 from hil.analysis import (
     GAITS,
     LEG_NAMES,
@@ -22,7 +23,6 @@ from hil.analysis import (
     rotation_distance,
     settle_latency,
     synthesize,
-    plot_gait_diagram,
 )
 
 # (gait, CPG period in steps at the paper's c, swing steps = the PCPG rise)
