@@ -342,10 +342,16 @@ def _row(*cells: Any) -> str:
 
 
 def markdown(s: dict[str, Any], run: RunData) -> str:
-    """summary.md from the summary dict."""
-    lines = [f"# Triage: {Path(s['file']).name}", ""]
+    """summary.md from the summary dict: one section after another."""
+    lines = _md_header(s, run) + _md_assertions(s["verdict"]) + _md_segments(s) + _md_misses(s)
+    return "\n".join(lines + _md_moments(s) + _md_faults(s)) + "\n"
+
+
+def _md_header(s: dict[str, Any], run: RunData) -> list[str]:
     v = s["verdict"]
-    lines += [
+    lines = [
+        f"# Triage: {Path(s['file']).name}",
+        "",
         _row("scenario", s["scenario"] or "?"),
         _row("---", "---"),
         _row("duration", f"{s['duration_s']} s, {s['steps']} steps"),
@@ -357,26 +363,35 @@ def markdown(s: dict[str, Any], run: RunData) -> str:
     ]
     if s["lost"]["filled_steps"]:
         lines += [f"{s['lost']['filled_steps']} step(s) without a sensor reading (filled with the previous one).", ""]
-    if v is not None:
-        lines += ["## Assertions", "", _row("assertion", "result", "detail"), _row("---", "---", "---")]
-        for a in v["assertions"]:
-            ok = _passed(a)
-            name = a.get("name") or a.get("assertion") or "?"
-            detail = a.get("detail") or a.get("message") or ""
-            lines.append(_row(name, {True: "pass", False: "**FAIL**", None: "?"}[ok], str(detail).replace("|", "/")))
+    return lines
+
+
+def _md_assertions(v: dict[str, Any] | None) -> list[str]:
+    if v is None:
+        return []
+    lines = ["## Assertions", "", _row("assertion", "result", "detail"), _row("---", "---", "---")]
+    for a in v["assertions"]:
+        ok = _passed(a)
+        name = a.get("name") or a.get("assertion") or "?"
+        detail = a.get("detail") or a.get("message") or ""
+        lines.append(_row(name, {True: "pass", False: "**FAIL**", None: "?"}[ok], str(detail).replace("|", "/")))
+    lines.append("")
+    if v.get("segments"):
+        cols = ["terrain", "expected_gait", "observed_gait", "settled_cycles", "duty_factor", "energy_J_per_m",
+                "start_s", "stop_s"]
+        lines += ["The bench's segments (cycles after the gait settled):", "", _row(*cols), _row(*["---"] * len(cols))]
+        lines += [_row(*(g.get(k) for k in cols)) for g in v["segments"]]
         lines.append("")
-        if v.get("segments"):
-            cols = ["terrain", "expected_gait", "observed_gait", "settled_cycles", "duty_factor", "energy_J_per_m",
-                    "start_s", "stop_s"]
-            lines += ["The bench's segments (cycles after the gait settled):", "", _row(*cols), _row(*["---"] * len(cols))]
-            lines += [_row(*(g.get(k) for k in cols)) for g in v["segments"]]
-            lines.append("")
-        if v.get("transitions"):
-            cols = ["at_s", "from", "to", "latency_cycles", "settle_cycles", "boundary_m"]
-            lines += ["Gait switches:", "", _row(*cols), _row(*["---"] * len(cols))]
-            lines += [_row(*(t.get(k) for k in cols)) for t in v["transitions"]]
-            lines.append("")
-    lines += ["## Gait diagram", "", f"![gait diagram]({s['outputs'].get('gait_diagram', 'gait.png')})", ""]
+    if v.get("transitions"):
+        cols = ["at_s", "from", "to", "latency_cycles", "settle_cycles", "boundary_m"]
+        lines += ["Gait switches:", "", _row(*cols), _row(*["---"] * len(cols))]
+        lines += [_row(*(t.get(k) for k in cols)) for t in v["transitions"]]
+        lines.append("")
+    return lines
+
+
+def _md_segments(s: dict[str, Any]) -> list[str]:
+    lines = ["## Gait diagram", "", f"![gait diagram]({s['outputs'].get('gait_diagram', 'gait.png')})", ""]
     lines += [
         "Per stretch of terrain under the body (ground truth; without it, per commanded c), all cycles:",
         "",
@@ -391,9 +406,12 @@ def markdown(s: dict[str, Any], run: RunData) -> str:
             g["cycles"], g["expected_gait"] or "", g["commanded_gait"] or "", g["c"], g["mean_current_A"],
             g.get("energy_J_per_m") or "",
         ))
-    lines += ["", "## Terrain, c and current", "", f"![timeline]({s['outputs'].get('timeline', 'timeline.png')})", ""]
+    return lines + ["", "## Terrain, c and current", "", f"![timeline]({s['outputs'].get('timeline', 'timeline.png')})", ""]
+
+
+def _md_misses(s: dict[str, Any]) -> list[str]:
     c = s["classifications"]
-    lines += ["## Classifier misses", ""]
+    lines = ["## Classifier misses", ""]
     if not c["with_truth"]:
         lines += [f"{c['count']} classification(s); no ground truth (/emulator/truth) to check them against.", ""]
     else:
@@ -412,12 +430,20 @@ def markdown(s: dict[str, Any], run: RunData) -> str:
         if shown:
             lines += [""] + [f"![step {m['step']}: {m['classified']} ≠ {m['truth']}]({m['image']})" for m in shown]
         lines.append("")
-    if s["outputs"].get("moments"):
-        lines += ["## The robot at each failed check and miss", ""]
-        lines += [f"- {m['name']} (t = {m['t_s']} s): ![{m['name']}]({m['file']})" for m in s["outputs"]["moments"]]
-        lines.append("")
+    return lines
+
+
+def _md_moments(s: dict[str, Any]) -> list[str]:
+    if not s["outputs"].get("moments"):
+        return []
+    lines = ["## The robot at each failed check and miss", ""]
+    lines += [f"- {m['name']} (t = {m['t_s']} s): ![{m['name']}]({m['file']})" for m in s["outputs"]["moments"]]
+    return lines + [""]
+
+
+def _md_faults(s: dict[str, Any]) -> list[str]:
     f = s["faults"]
-    lines += ["## Link faults", ""]
+    lines = ["## Link faults", ""]
     lines.append(f"{f['link_errors']} failed exchange(s)" + (f": {f['by_kind']}, at most {f['max_consecutive']} in a row, first at step {f['first_error_step']}." if f["link_errors"] else "."))
     if f["link_counters"]:
         lines += ["", _row(*f["link_counters"]), _row(*["---"] * len(f["link_counters"])), _row(*f["link_counters"].values())]
@@ -428,7 +454,7 @@ def markdown(s: dict[str, Any], run: RunData) -> str:
     lines += [_row(t, n) for t, n in sorted(s["topics"].items())]
     if s["lost"]["problems"]:
         lines += ["", "Unreadable records:", ""] + [f"- {p}" for p in s["lost"]["problems"][:20]]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _text_report(s: dict[str, Any], out: Path | None) -> str:

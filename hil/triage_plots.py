@@ -10,8 +10,8 @@ import numpy as np
 
 from amos.control import CONTROL_PERIOD_S
 from hil.triage_data import RunData, number
+from hil.gait_diagram import GAIT_COLOURS
 
-_GAIT_COLOURS = {"tripod": "tab:green", "tetrapod": "tab:orange", "wave": "tab:blue", "unknown": "tab:red"}
 
 
 def _pyplot():
@@ -103,26 +103,8 @@ def plot_timeline(run: RunData, miss_list: list[dict[str, Any]], path: Path) -> 
     title = run.metadata.get("scenario", "") or run.capture.path.stem
     ax_t.set_title(f"{title}: terrain, selected c and current")
 
-    ax_c.step(t, run.c, where="post", color="tab:purple")
-    names = run.gait_names()
-    for c, gait in names.items():
-        ax_c.axhline(c, color=_GAIT_COLOURS.get(gait, "0.5"), lw=0.8, ls=":")
-        ax_c.text(t[-1] if len(t) else 0, c, f" {gait}", fontsize=7, va="center",
-                  color=_GAIT_COLOURS.get(gait, "0.3"))
-    finite = run.c[np.isfinite(run.c)]
-    if finite.size:
-        lo, hi = float(finite.min()), float(finite.max())
-        pad = max(0.01, (hi - lo) * 0.15)
-        ax_c.set_ylim(lo - pad, hi + pad)
-    ax_c.set_ylabel("c")
-
-    ax_i.plot(t, run.current_A, color="tab:blue", lw=0.8, label="measured (sensors)")
-    if run.has_truth:
-        truth_i = np.array([number(r.get("current_A")) if r else math.nan for r in run.truth])
-        ax_i.plot(t, truth_i, color="tab:orange", lw=0.6, alpha=0.8, label="emulator (truth)")
-    ax_i.set_ylabel("current (A)")
-    ax_i.set_xlabel("time (s)")
-    ax_i.legend(loc="upper left", fontsize=7, ncol=2, framealpha=0.8)
+    _plot_c(ax_c, run, t)
+    _plot_current(ax_i, run, t)
     for ax in (ax_t, ax_c, ax_i):
         for step in (e.message.get("step") for e in run.errors):
             if isinstance(step, int):
@@ -134,3 +116,28 @@ def plot_timeline(run: RunData, miss_list: list[dict[str, Any]], path: Path) -> 
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def _plot_c(ax: Any, run: RunData, t: np.ndarray) -> None:
+    """The selected c against time, with a dotted line at each gait's c."""
+    ax.step(t, run.c, where="post", color="tab:purple")
+    for c, gait in run.gait_names().items():
+        ax.axhline(c, color=GAIT_COLOURS.get(gait, "0.5"), lw=0.8, ls=":")
+        ax.text(t[-1] if len(t) else 0, c, f" {gait}", fontsize=7, va="center", color=GAIT_COLOURS.get(gait, "0.3"))
+    finite = run.c[np.isfinite(run.c)]
+    if finite.size:
+        lo, hi = float(finite.min()), float(finite.max())
+        pad = max(0.01, (hi - lo) * 0.15)
+        ax.set_ylim(lo - pad, hi + pad)
+    ax.set_ylabel("c")
+
+
+def _plot_current(ax: Any, run: RunData, t: np.ndarray) -> None:
+    """The sensed supply current against time, and the emulator's where there is truth."""
+    ax.plot(t, run.current_A, color="tab:blue", lw=0.8, label="measured (sensors)")
+    if run.has_truth:
+        truth_i = np.array([number(r.get("current_A")) if r else math.nan for r in run.truth])
+        ax.plot(t, truth_i, color="tab:orange", lw=0.6, alpha=0.8, label="emulator (truth)")
+    ax.set_ylabel("current (A)")
+    ax.set_xlabel("time (s)")
+    ax.legend(loc="upper left", fontsize=7, ncol=2, framealpha=0.8)
