@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import Counter
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -146,7 +147,10 @@ def train_classifier(
         raise VisionError("cross-validation is for a model trained on every image: use test_blocks=0 with folds")
     start = time.perf_counter()
     folder = load_image_folder(data_dir)
+    _check_folds(folder, folds)
     recipe = {"features": features, "seed": seed, **params}
+    if not test_blocks:  # nothing held out: every image trains, however few a class has
+        n_blocks = 1
     split = block_split(folder.labels, n_blocks, test_blocks, train_per_class, gap, seed)
     cross = cross_validate(folder, block_folds(folder.labels, folds, train_per_class, gap), recipe, progress) if folds else None
     model = _fit(folder, split.train, recipe, progress)
@@ -163,6 +167,15 @@ def train_classifier(
         test = _score(model, folder, split.test, progress)
     seconds = time.perf_counter() - start
     return model, TrainingReport(len(split.train), len(split.test), folder.skipped, seconds, test, cross)
+
+
+def _check_folds(folder: ImageFolder, folds: int) -> None:
+    """Cross-validation over ``folds`` blocks needs that many images in every class."""
+    small = {name: n for name, n in sorted(Counter(folder.labels).items()) if folds and n < folds}
+    if small:
+        have = ", ".join(f"{name} has {n}" for name, n in small.items())
+        raise VisionError(f"{folds}-fold cross-validation needs {folds} images per class ({have}): "
+                          "use fewer folds, or none (--folds 0 trains on every image without it)")
 
 
 def _fit(folder: ImageFolder, indices: np.ndarray, recipe: dict, progress: bool) -> TerrainClassifier:
