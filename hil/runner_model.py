@@ -87,15 +87,15 @@ def image_source(scenario: Scenario, work: Path = MODELS_DIR, data: Path | None 
 
 
 def generated_textures(dest: Path, per_class: int = TEXTURES_PER_CLASS) -> Path:
-    """Labelled textures from `amos-emulator textures` (made once per folder)."""
+    """Labelled textures from `amos-emulator textures` (made once per folder).
+
+    The tool publishes the whole folder at once and keeps another run's copy
+    when two make it together, so concurrent first runs are safe.
+    """
     if not dest.is_dir():
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix=".textures-", dir=dest.parent) as tmp:
-            out = Path(tmp) / "out"
-            log.warning("generating %d terrain textures per class into %s (once)", per_class, dest)
-            run_tool([sys.executable, "-m", "emulator", "textures", "--out", out, "--per-class", per_class],
-                      "amos-emulator textures")
-            out.rename(dest)  # a killed run leaves no half-made folder
+        log.warning("generating %d terrain textures per class into %s (once)", per_class, dest)
+        run_tool([sys.executable, "-m", "emulator", "textures", "--out", dest, "--per-class", per_class],
+                 "amos-emulator textures")
     return dest
 
 
@@ -134,9 +134,9 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
                                              evaluate_test=False, **BENCH_MODEL)
         except VisionError as exc:
             raise RunnerError(f"cannot train a terrain model on {images}: {exc}") from None
-        partial = model.with_suffix(".partial.npz")
-        classifier.save(partial)
-        partial.replace(model)  # a run killed while training leaves no half-written model
+        # save writes a temporary file of this run alone and os.replace-s it onto the model:
+        # parallel runs never share a partial file, a killed run leaves no half-written model
+        classifier.save(model)
     log.warning("trained %s in %.0f s", model, time.perf_counter() - t0)
     return model
 

@@ -32,7 +32,18 @@ def test_auto_images_without_terrain_data_are_generated_textures_made_once(monke
     assert all(len(list((images / c).iterdir())) == 5 for c in classes)
     stamp = (images / "floor").stat().st_mtime_ns
     assert runner.image_source(AUTO, work=tmp_path) == images and (images / "floor").stat().st_mtime_ns == stamp
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".textures-")]  # no half-made folder left
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no half-made folder left
+
+
+def test_two_first_runs_generating_textures_at_once_both_get_the_whole_folder(tmp_path: Path) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    dest = tmp_path / "textures"
+    with ThreadPoolExecutor(2) as pool:
+        results = list(pool.map(lambda _: runner.generated_textures(dest, per_class=3), range(2)))
+    assert results == [dest, dest]
+    assert all(len(list(c.iterdir())) == 3 for c in dest.iterdir())
+    assert [p.name for p in tmp_path.iterdir()] == ["textures"]  # no temporary folder left
 
 
 def test_auto_images_use_the_terrain_folder_where_it_exists(monkeypatch, tmp_path: Path) -> None:
