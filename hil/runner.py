@@ -45,6 +45,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import re
 import resource
 import sys
 import time
@@ -84,15 +85,25 @@ class ScenarioSkipped(HilError):
         self.scenario, self.reason = scenario, reason
 
 
+def safe_file_name(name: str) -> str:
+    """``name`` as one file name: letters, digits and ``-_.`` kept, the rest ``_``, no leading dots."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".") or "scenario"
+
+
 def _run_dir(base: Path, name: str) -> Path:
+    """A new folder ``<base>/<name>-<timestamp>`` (always inside base, whatever the scenario's name)."""
+    if base.exists() and not base.is_dir():
+        raise RunnerError(f"--runs {base} is not a folder")
     stamp = time.strftime("%Y%m%d-%H%M%S")
     for k in range(100):
-        path = base / (f"{name}-{stamp}" + (f"-{k}" if k else ""))
+        path = base / (f"{safe_file_name(name)}-{stamp}" + (f"-{k}" if k else ""))
         try:
             path.mkdir(parents=True)
             return path
         except FileExistsError:
             continue
+        except OSError as exc:  # a file in the way, a forbidden folder
+            raise RunnerError(f"--runs {base}: cannot create a run folder: {exc.strerror or exc}") from None
     raise RunnerError(f"cannot create a run folder under {base}")
 
 

@@ -81,6 +81,13 @@ _EXPECT_KEYS = {
     "loop_period_ms", "loop_jitter_p99_ms", "link_failures", "stuck_legs", "adaptive_saving_min",
 }
 _LEGS = ("R0", "R1", "R2", "L0", "L1", "L2")
+#: Upper bounds on values that reach timers, loops and the emulator: far above any real
+#: scenario, low enough that a typo (1e300) is refused here, not as an OverflowError later.
+MAX_DURATION_S = 30 * 24 * 3600.0
+MAX_LENGTH_M = 10_000.0
+MAX_SEED = 2**32 - 1
+MAX_FRAME_EVERY = 10_000
+MAX_LATE_MS = 60_000.0
 
 
 class ScenarioError(HilError):
@@ -199,7 +206,8 @@ class _Reader:
             )
         return table
 
-    def number(self, value: Any, key: str, *, low: float | None = None, positive: bool = False) -> float:
+    def number(self, value: Any, key: str, *, low: float | None = None, positive: bool = False,
+               high: float | None = None) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise self.fail(key, f"must be a finite number, got {value!r}")
         value = float(value)
@@ -207,11 +215,15 @@ class _Reader:
             raise self.fail(key, f"must be > 0, got {value}")
         if low is not None and value < low:
             raise self.fail(key, f"must be ≥ {low}, got {value}")
+        if high is not None and value > high:
+            raise self.fail(key, f"must be ≤ {high:g}, got {value:g}")
         return value
 
-    def integer(self, value: Any, key: str, *, low: int) -> int:
+    def integer(self, value: Any, key: str, *, low: int, high: int | None = None) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise self.fail(key, f"must be an integer ≥ {low}, got {value!r}")
+        if high is not None and value > high:
+            raise self.fail(key, f"must be an integer ≤ {high}, got {value!r}")
         return value
 
     def string(self, value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
@@ -219,6 +231,8 @@ class _Reader:
             raise self.fail(key, f"must be a non-empty string, got {value!r}")
         if choices is not None and value not in choices:
             raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        if "\0" in value:
+            raise self.fail(key, f"must not contain a NUL character, got {value!r}")
         return value
 
     def bounds(self, value: Any, key: str) -> tuple[float, float]:
@@ -239,7 +253,7 @@ def _segment(r: _Reader, table: Any, i: int) -> Segment:
     terrains = tuple(TERRAIN_GROUPS)
     return Segment(
         terrain=r.string(t["terrain"], f"{key}.terrain", terrains),
-        length_m=r.number(t["length_m"], f"{key}.length_m", positive=True),
+        length_m=r.number(t["length_m"], f"{key}.length_m", positive=True, high=MAX_LENGTH_M),
         gait=r.string(t["gait"], f"{key}.gait", (*GAITS, UNKNOWN)) if "gait" in t else None,
         energy_J_per_m=r.bounds(t["energy_J_per_m"], f"{key}.energy_J_per_m")
         if "energy_J_per_m" in t
@@ -261,8 +275,8 @@ def _faults(r: _Reader, table: Any) -> dict[str, Any]:
             if p > 1:
                 raise r.fail(f"faults.{k}", f"must be a probability in [0, 1], got {p}")
             out[k] = p
-        else:
-            out[k] = r.number(v, f"faults.{k}", low=0.0)
+        else:  # late_ms, disconnect_at
+            out[k] = r.number(v, f"faults.{k}", low=0.0, high=MAX_LATE_MS if k == "late_ms" else MAX_DURATION_S)
     return out
 
 
@@ -336,10 +350,10 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", path: Pa
         name=r.string(name, "name"),
         description=str(t.get("description", "")),
         segments=segments,
-        duration_s=r.number(t["duration_s"], "duration_s", positive=True),
+        duration_s=r.number(t["duration_s"], "duration_s", positive=True, high=MAX_DURATION_S),
         mode=mode,
-        seed=r.integer(t.get("seed", 1), "seed", low=0),
-        frame_every=r.integer(t.get("frame_every", 4), "frame_every", low=1),
+        seed=r.integer(t.get("seed", 1), "seed", low=0, high=MAX_SEED),
+        frame_every=r.integer(t.get("frame_every", 4), "frame_every", low=1, high=MAX_FRAME_EVERY),
         gaits=r.string(t.get("gaits", "default"), "gaits"),
         start_c=start_c,
         camera=camera,
