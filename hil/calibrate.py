@@ -35,6 +35,9 @@ from hil.errors import HilError
 
 #: Representative terrain class of each group (the emulator's choice).
 GROUP_TERRAIN = {"stiff": "floor", "loose": "sand", "rough": "gravel", "vegetated": "grass"}
+#: At most this many c values, and seconds per c, in one calibration (a typo is refused, not walked).
+MAX_CS = 1000
+MAX_DURATION_S = 3600.0
 
 
 class CalibrationError(HilError):
@@ -62,11 +65,16 @@ def parse_range(text: str) -> list[float]:
         values = [float(p) for p in parts]
     except ValueError:
         raise CalibrationError(f"--c {text!r}: expected LO:HI:STEP, e.g. 0.02:0.20:0.01") from None
+    if not all(math.isfinite(v) for v in values):
+        raise CalibrationError(f"--c {text!r}: the values must be finite numbers")
     if len(values) == 1:
         return values
     if len(values) != 3 or values[2] <= 0 or values[0] > values[1] or values[0] < 0:
         raise CalibrationError(f"--c {text!r}: expected LO:HI:STEP with 0 ≤ LO ≤ HI and STEP > 0")
     lo, hi, step = values
+    count = (hi - lo) / step + 1
+    if not count <= MAX_CS:
+        raise CalibrationError(f"--c {text!r}: {count:g} values; at most {MAX_CS} (use a larger STEP)")
     n = int(math.floor((hi - lo) / step + 1e-9)) + 1
     return [round(lo + k * step, 6) for k in range(n)]
 
@@ -191,9 +199,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_main)
 
 
+def check_inputs(group: str, cs: list[float], duration_s: float, base: Path | None, out: Path | None) -> None:
+    """Refuse bad inputs before any walk: every c must make a valid table from base; out must be writable."""
+    from amos.errors import AmosError
+
+    if not (math.isfinite(duration_s) and 0 < duration_s <= MAX_DURATION_S):
+        raise CalibrationError(f"--duration {duration_s:g}: must be in (0, {MAX_DURATION_S:g}] seconds")
+    if out is not None and (out.is_dir() or not out.parent.is_dir()):
+        raise CalibrationError(f"--out {out}: not a file in an existing folder")
+    with tempfile.TemporaryDirectory(prefix="amos-calibrate-check-") as tmp:
+        for c in cs:
+            try:
+                write_table(Path(tmp) / "check.toml", group, c, base)
+            except AmosError as exc:
+                raise CalibrationError(f"c={c:g} with --base {base or 'default'}: {exc}") from None
+
+
 def _main(args: argparse.Namespace) -> int:
-    points = calibrate(args.group, parse_range(args.c), duration_s=args.duration,
-                       port=None if args.emulator else args.port)
+    cs = parse_range(args.c)
+    check_inputs(args.group, cs, args.duration, args.base, args.out)
+    points = calibrate(args.group, cs, duration_s=args.duration, port=None if args.emulator else args.port)
     chosen = best(points)
     if args.out:
         write_table(args.out, args.group, chosen.c, args.base)
