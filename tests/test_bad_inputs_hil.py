@@ -24,6 +24,9 @@ import pytest
 from amos.exit_codes import EXIT_ERROR, EXIT_USAGE
 from hil.runner import run_scenario, safe_file_name
 
+#: The module fixture (one bench run, then every case) runs inside the first test.
+pytestmark = pytest.mark.timeout(900)
+
 ROOT = Path(__file__).resolve().parents[1]
 PROGS = {"amos": "amos", "hil": "amos-hil", "emulator": "amos-emulator"}
 #: Seconds a case may take: every one must be refused at once; a case that starts serving is a failure.
@@ -125,12 +128,11 @@ class Outcome:
 def _run(case: Case, cwd: Path) -> Outcome:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     try:
-        done = subprocess.run([sys.executable, "-m", case.prog, *case.argv], cwd=cwd, env=env, stdin=subprocess.DEVNULL,
-                              capture_output=True, text=True, errors="replace", timeout=CASE_TIMEOUT_S)
+        done = subprocess.run([sys.executable, "-m", case.prog, *case.argv], check=False, cwd=cwd, env=env,
+                              stdin=subprocess.DEVNULL, capture_output=True, timeout=CASE_TIMEOUT_S)
     except subprocess.TimeoutExpired as exc:
-        return Outcome(None, (exc.stderr or b"").decode(errors="replace") if isinstance(exc.stderr, bytes)
-                       else exc.stderr or "")
-    return Outcome(done.returncode, done.stderr)
+        return Outcome(None, (exc.stderr or b"").decode(errors="replace"))
+    return Outcome(done.returncode, done.stderr.decode(errors="replace"))
 
 
 def _files(work: Path, capture: Path) -> None:
