@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from amos.gait import MAX_C
 from amos.vision.groups import TERRAIN_GROUPS
 from hil.analysis import GAITS, UNKNOWN
 from hil.errors import HilError
@@ -339,7 +340,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", path: Pa
         camera = Camera(images=images, image_range=rng)
     start_c = None
     if "start_c" in t:
-        start_c = r.number(t["start_c"], "start_c", low=0.0)
+        start_c = r.number(t["start_c"], "start_c", low=0.0, high=MAX_C)
     mode = r.string(t.get("mode", "lockstep"), "mode", MODES)
     expect = _expect(r, t.get("expect", {}))
     if mode == "lockstep" and (expect.loop_period_ms or expect.loop_jitter_p99_ms is not None):

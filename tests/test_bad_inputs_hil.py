@@ -76,6 +76,7 @@ BAD_SCENARIOS = {
     "seed-negative": GOOD.replace("mode", "seed = -1\nmode"),
     "frame-every-zero": GOOD.replace("mode", "frame_every = 0\nmode"),
     "frame-every-huge": GOOD.replace("mode", "frame_every = 10000000000\nmode"),
+    "start-c-above-table": GOOD.replace("mode", "start_c = 7.0\nmode"),
     "mode-bad": GOOD.replace('"lockstep"', '"fast"'),
     "name-nul": GOOD.replace('"bad-inputs"', '"a\\u0000b"'),
     "name-empty": GOOD.replace('"bad-inputs"', '""'),
