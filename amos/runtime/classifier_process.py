@@ -9,6 +9,11 @@ of its stderr), and the next call after a backoff (``RESTART_BACKOFF_S``,
 doubling up to ``MAX_RESTART_BACKOFF_S``, reset by a good answer) starts a
 new child; until then calls raise ``ClassifierDown`` at once, so the loop
 keeps the last gait.
+
+The child's log records (JSON lines on its stderr) are re-emitted here on
+logger ``amos.classifier`` (``CHILD_LOGGER``), marked ``classifier_process``,
+so the stack's handlers (/log) record them; each answer waits until the
+records the child wrote before it are re-emitted.
 """
 
 from __future__ import annotations
@@ -38,9 +43,13 @@ RESTART_BACKOFF_S = 0.5
 MAX_RESTART_BACKOFF_S = 30.0
 #: Lines of the child's stderr kept to explain its death.
 STDERR_TAIL_LINES = 8
+#: The logger the child's records are re-emitted on.
+CHILD_LOGGER = "amos.classifier"
+#: Longest wait for the child's records written before an answer.
+LOG_CATCH_UP_S = 1.0
 
 # Not "-m amos.runtime.vision_server": this package imports that module already.
-_CHILD = "import sys; from amos.runtime.vision_server import main; sys.exit(main(sys.argv[1]))"
+_CHILD = "import sys; from amos.runtime.vision_server import main; sys.exit(main(sys.argv[1], int(sys.argv[2])))"
 
 
 class FrameDropped(VisionError):
@@ -67,12 +76,30 @@ def _longer(backoff_s: float) -> float:
     return min(max(2 * backoff_s, RESTART_BACKOFF_S), MAX_RESTART_BACKOFF_S)
 
 
+def child_record(line: str) -> logging.LogRecord | None:
+    """The log record of one JSON line of the child's stderr, or None for any other line."""
+    try:
+        entry = json.loads(line).get("log") if line.startswith("{") else None
+        record = logging.makeLogRecord({
+            "name": CHILD_LOGGER, "levelno": int(entry["level"]), "levelname": logging.getLevelName(int(entry["level"])),
+            "msg": str(entry["message"]), "pathname": str(entry["file"]), "lineno": int(entry["line"]),
+            "classifier_logger": str(entry["name"]), "classifier_process": True,
+        })
+    except (ValueError, TypeError, KeyError, AttributeError):
+        return None
+    record.filename = Path(record.pathname).name
+    return record
+
+
 class _Child:
-    """One classifier child process; its stderr is drained into a short tail."""
+    """One classifier child process; its stderr is drained: log records re-emitted, other lines a short tail."""
 
     def __init__(self, model_path: Path, start_timeout_s: float, on_start: Callable[[int], None] | None) -> None:
+        self._logger = logging.getLogger(CHILD_LOGGER)
+        self._logged = 0
+        self._caught_up = threading.Condition()
         self.process = subprocess.Popen(
-            [sys.executable, "-c", _CHILD, str(model_path)],
+            [sys.executable, "-c", _CHILD, str(model_path), str(self._logger.getEffectiveLevel())],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         )
         if on_start is not None:
@@ -90,13 +117,24 @@ class _Child:
     def _read_stderr(self) -> None:
         for line in self.process.stderr:
             text = line.decode("utf-8", "replace").rstrip()
-            if text:
+            record = child_record(text)
+            if record is not None:
+                self._logger.handle(record)
+                with self._caught_up:
+                    self._logged += 1
+                    self._caught_up.notify_all()
+            elif text:
                 self._tail.append(text)
                 log.debug("classifier process: %s", text)
 
     def read(self) -> dict[str, Any]:
+        """The child's next message, once the records it logged before it are re-emitted."""
         line = self.process.stdout.readline()
-        return json.loads(line) if line else {}
+        message = json.loads(line) if line else {}
+        logged = int(message.get("logged", 0))
+        with self._caught_up:
+            self._caught_up.wait_for(lambda: self._logged >= logged, LOG_CATCH_UP_S)
+        return message
 
     def ask(self, frame: np.ndarray) -> tuple[dict[str, Any], str]:
         """The child's answer to one frame ({} if it is gone) and the pipe error, if any."""
