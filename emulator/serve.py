@@ -372,6 +372,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-wire-time", dest="wire_time", action="store_false",
                    help="do not emulate the 57600 baud line's byte times")
     p.add_argument("--truth", type=Path, metavar="FILE", help="write ground truth JSON lines here, one per step")
+    p.add_argument("--log-json", type=Path, metavar="FILE",
+                   help="write log records (INFO and above) here as JSON lines with simulated time t_s")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of body, sensor noise, faults, textures")
     cam = p.add_argument_group("camera")
     cam.add_argument("--camera-port", type=int, metavar="N", help="serve the camera on 127.0.0.1:N (0 = a free port)")
@@ -432,8 +434,12 @@ def _main(args: argparse.Namespace) -> int:
     os.set_blocking(stop_w, False)
     old_wakeup = signal.set_wakeup_fd(stop_w)
     old_handlers = {s: signal.signal(s, lambda *_: None) for s in (signal.SIGINT, signal.SIGTERM)}
-    link = camera = truth = None
+    link = camera = truth = logs = None
     try:
+        if args.log_json is not None:
+            from emulator.logjson import JsonLogWriter
+
+            logs = JsonLogWriter(args.log_json, lambda: robot.state.t_s)
         link = PtyLink(args.link)
         truth = TruthWriter(args.truth) if args.truth is not None else None
         server = BoardServer(link, robot, course, period_s=CONTROL_PERIOD_S, lockstep=args.mode == "lockstep",
@@ -455,7 +461,7 @@ def _main(args: argparse.Namespace) -> int:
         print(f"stopped {server.steps}", flush=True)
         return 0
     finally:
-        for closable in (camera, link, truth):
+        for closable in (camera, link, truth, logs):
             if closable is not None:
                 closable.close()
         signal.set_wakeup_fd(old_wakeup)

@@ -50,12 +50,13 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
 from hil.assertions import Evaluation, evaluate
 from hil.errors import HilError
 from hil.runner_capture import merge_capture, observation_from, read_truth
+from hil.runner_logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
 from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
 from hil.paths import DATA_ENV, DEFAULT_RUNS
 from hil.runner_model import check_model, default_model, ensure_model, image_source
@@ -215,10 +216,11 @@ def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Pat
 
 def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
                rig: Rig | None, phases: dict[str, float], inputs: tuple[Path | None, Path | None] = (None, None),
-               ) -> tuple[Evaluation, Path, Path, str]:
+               bench_logs: Sequence[tuple[int, Any]] = ()) -> tuple[Evaluation, Path, Path, str]:
     """Evaluate the run; (evaluation, merged capture, gait diagram, where the boundaries came from).
 
-    inputs: the run's (model, data), for the fixed-gait walks of ``adaptive_saving_min``.
+    inputs: the run's (model, data), for the fixed-gait walks of ``adaptive_saving_min``;
+    bench_logs: the bench's log records (``BenchLogs.entries``) for /log.
     """
     from amos.capture import read_capture
 
@@ -245,7 +247,8 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
                             {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower(),
                              # the scenario's text, so that `amos-hil replay` can check the capture alone
                              "scenario_toml": scenario.path.read_text(encoding="utf-8") if scenario.path else ""},
-                            marks=records)
+                            marks=records, emulator_logs=read_emulator_logs(run_dir / EMULATOR_LOG_FILE),
+                            bench_logs=bench_logs)
     stack_mcap.unlink()
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
@@ -292,11 +295,13 @@ def run_scenario(
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock, live)
-    if rig is None:
-        summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases)
-    else:
-        summary, truth = _rig_run(scenario, rig, args, phases), []
-    evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases, (model, data))
+    with BenchLogs() as logs:
+        if rig is None:
+            summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases)
+        else:
+            summary, truth = _rig_run(scenario, rig, args, phases), []
+        evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,
+                                                          (model, data), logs.entries)
     return BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
                        {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
 

@@ -63,9 +63,15 @@ def truth_offset_ns(stack_capture: Any, truth: list[dict[str, Any]]) -> int:
 
 
 def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], checks: dict[str, Any],
-                  metadata: dict[str, str], marks: Sequence[dict[str, Any]] = ()) -> Path:
-    """Write the stack's messages, the truth, the boundary marks and the checks into one MCAP file."""
-    from amos.capture import Recorder
+                  metadata: dict[str, str], marks: Sequence[dict[str, Any]] = (),
+                  emulator_logs: Sequence[dict[str, Any]] = (), bench_logs: Sequence[tuple[int, Any]] = ()) -> Path:
+    """Write the stack's messages, the truth, the boundary marks and the checks into one MCAP file.
+
+    emulator_logs: rows of ``emulator --log-json`` (put on the truth's clock);
+    bench_logs: (log time, LogEntry) of the bench; both go to /log.
+    """
+    from amos.capture import LOG_TOPIC, LogEntry, Recorder
+    from hil.runner_logs import emulator_log_entries
     from hil.scene import SCENE_TOPICS, scene_messages
 
     meta = {}
@@ -91,6 +97,11 @@ def merge_capture(stack_capture: Any, out: Path, truth: list[dict[str, Any]], ch
         if drawing:
             rec.register_all(SCENE_TOPICS)
             items += drawing
+        logs = emulator_log_entries(list(emulator_logs), offset) + list(bench_logs)
+        if logs:
+            if LOG_TOPIC not in stack_capture.schemas:
+                rec.register(LOG_TOPIC, LogEntry.SCHEMA_NAME, LogEntry.SCHEMA)
+            items += [(t_ns, LOG_TOPIC, entry.to_message()) for t_ns, entry in logs]
         if marks:
             rec.register(MARKS_TOPIC, MARK_SCHEMA["title"], MARK_SCHEMA)
             step_ns = {int(m.message["step"]): m.log_time_ns for m in stack_capture.topic("/control/neurons")}

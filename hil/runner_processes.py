@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from hil.errors import HilError
+from hil.runner_logs import EMULATOR_LOG_FILE
 from hil.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -61,9 +62,11 @@ class Emulator:
         self.course.write_text(scenario.course_toml(), encoding="utf-8")
         self.truth = run_dir / "truth.jsonl"
         self.link = run_dir / "tty"
+        self.logs = run_dir / EMULATOR_LOG_FILE
         self.cmd = [
             sys.executable, "-m", "emulator", "--link", str(self.link), "--mode", scenario.mode,
             "--course", str(self.course), "--truth", str(self.truth), "--seed", str(scenario.seed),
+            "--log-json", str(self.logs),
         ]
         if scenario.mode == "lockstep":
             # The line's byte times only matter against a wall clock; in lockstep they only slow the run.

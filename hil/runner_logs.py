@@ -1,0 +1,87 @@
+"""The emulator's and the bench's log records, for the run's capture (/log, foxglove.Log).
+
+The stack writes its own records (and its classifier process's) to /log as
+it runs; the emulator writes its records to a JSON-lines file
+(``emulator --log-json``, stamped with simulated time) and the bench keeps its
+own in memory (``BenchLogs``, stamped with wall-clock time). ``merge_capture``
+writes both beside the stack's, named ``emulator:<logger>`` and
+``bench:<logger>``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from pathlib import Path
+from typing import Any
+
+from amos.capture import LogEntry, LogLevel, Time
+
+#: The emulator's log file (``--log-json``) in the run folder.
+EMULATOR_LOG_FILE = "emulator-log.jsonl"
+#: The logger whose records the bench keeps for the capture.
+BENCH_LOGGER = "hil"
+#: The lowest level the bench keeps.
+BENCH_LOG_LEVEL = logging.INFO
+
+
+def read_emulator_logs(path: Path) -> list[dict[str, Any]]:
+    """The rows of an ``emulator --log-json`` file ([] if there is none; a cut-off last line is skipped)."""
+    if not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(row, dict) and isinstance(row.get("t_s"), (int, float)):
+            rows.append(row)
+    return rows
+
+
+def emulator_log_entries(rows: list[dict[str, Any]], offset_ns: int) -> list[tuple[int, LogEntry]]:
+    """(log time, entry) of each emulator row, its simulated time put on the stack's clock by ``offset_ns``."""
+    out = []
+    for row in rows:
+        t_ns = int(round(float(row["t_s"]) * 1e9)) + offset_ns
+        levelno = logging.getLevelName(str(row.get("level", "")))
+        level = int(LogLevel.of(levelno)) if isinstance(levelno, int) else int(LogLevel.UNKNOWN)
+        out.append((t_ns, LogEntry(Time.of_ns(t_ns), level, str(row.get("message", "")),
+                                   f"emulator:{row.get('name', 'emulator')}", str(row.get("file", "")),
+                                   max(int(row.get("line") or 0), 0))))
+    return out
+
+
+class BenchLogs(logging.Handler):
+    """Keeps the bench's records (logger ``hil``) with their wall-clock times while it is attached.
+
+    The logger's level is left as the CLI set it (INFO with ``-v``), as the stack's is.
+
+    ``with BenchLogs() as logs: ...``; ``logs.entries`` then holds
+    (log time, entry) pairs named ``bench:<logger>``.
+    """
+
+    def __init__(self, level: int = BENCH_LOG_LEVEL) -> None:
+        super().__init__(level)
+        self.entries: list[tuple[int, LogEntry]] = []
+        self._guard = threading.Lock()
+        self._logger = logging.getLogger(BENCH_LOGGER)
+
+    def emit(self, record: logging.LogRecord) -> None:
+        t_ns = int(record.created * 1e9)
+        try:
+            entry = LogEntry.of(record, t_ns, f"bench:{record.name}")
+        except Exception:  # a record whose message cannot be formatted
+            self.handleError(record)
+            return
+        with self._guard:
+            self.entries.append((t_ns, entry))
+
+    def __enter__(self) -> BenchLogs:
+        self._logger.addHandler(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._logger.removeHandler(self)
