@@ -12,7 +12,8 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import IO, Callable
+from collections.abc import Callable
+from typing import IO
 
 from emulator.errors import EmulatorError
 

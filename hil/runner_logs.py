@@ -45,7 +45,7 @@ def emulator_log_entries(rows: list[dict[str, Any]], offset_ns: int) -> list[tup
     """(log time, entry) of each emulator row, its simulated time put on the stack's clock by ``offset_ns``."""
     out = []
     for row in rows:
-        t_ns = int(round(float(row["t_s"]) * 1e9)) + offset_ns
+        t_ns = round(float(row["t_s"]) * 1e9) + offset_ns
         levelno = logging.getLevelName(str(row.get("level", "")))
         level = int(LogLevel.of(levelno)) if isinstance(levelno, int) else int(LogLevel.UNKNOWN)
         out.append((t_ns, LogEntry(Time.of_ns(t_ns), level, str(row.get("message", "")),
