@@ -407,6 +407,9 @@ def check_segment_energy(ctx: _Context, i: int, result: SegmentResult) -> Check:
     name = f"segment {i} {result.terrain} energy"
     if e is None and ctx.obs.x_m is None and result.distance_m is None:
         return Check(name, None, "not checked: the run ended on this segment (no mark where the body left it)")
+    if ctx.obs.x_m is None:
+        return Check(name, None, f"not checked: {e:.1f} J/m over the marked span, transients included; the "
+                                 "bounds are steady-stretch values, which need the body's position at every step")
     return Check(
         name, e is not None and lo_e <= e <= hi_e,
         f"{e:.1f} J/m, bounds [{lo_e:g}, {hi_e:g}]" if e is not None else "no distance walked to divide by",

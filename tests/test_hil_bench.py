@@ -19,6 +19,7 @@ def _check(result) -> None:
 
 
 @pytest.mark.usefixtures("bench_model")  # made once, not by two pytest-xdist workers at a time
+@pytest.mark.timeout(1800)  # with adaptive_saving_min a course walks three fixed gaits too
 @pytest.mark.parametrize("name", ["fig12a", "fig12b", "mixed", "misclassification"])
 def test_course(hil_run, name: str) -> None:
     result = hil_run(SCENARIOS / f"{name}.toml")

@@ -104,6 +104,18 @@ def rehearse(name: str, work: Path, late: int = 0) -> dict:
     return json.loads(proc.stdout)
 
 
+def _span_energy(result, i: int) -> float:
+    """J/m of segment i over the body's span on it (truth crossings) / its length, as marks measure it."""
+    from amos.capture import read_run
+    from emulator.energy import SUPPLY_V
+    from hil.assertions import crossing_steps
+
+    run = read_run(result.capture)
+    starts = crossing_steps(run.x_m, result.scenario.boundaries_m())
+    a, b = ([0, *starts])[i], starts[i]
+    return float(run.current_A[a:b].sum()) * SUPPLY_V * run.period_s / result.scenario.segments[i].length_m
+
+
 @pytest.mark.timeout(1800)  # two lockstep runs of a course (about 2 min each on a quiet host)
 @pytest.mark.parametrize("name", ["fig12a", "fig12b"])
 def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
@@ -113,8 +125,10 @@ def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str,
     assert rig["passed"] == emulator_path.passed, rig["failures"]
     assert rig["passed"], rig["failures"]
     assert [s["observed_gait"] for s in rig["segments"]] == [s.observed_gait for s in emulator_path.evaluation.segments]
-    for ours, theirs in zip(rig["segments"][:-1], emulator_path.evaluation.segments[:-1]):
-        assert ours["energy_J_per_m"] == pytest.approx(theirs.energy_J_per_m, rel=0.10)
+    # Marks give a segment's whole span (transients included) over its length; the emulator path's
+    # bounds use the steady stretch. Like for like: the same span from the emulator path's truth.
+    for i, ours in enumerate(rig["segments"][:-1]):
+        assert ours["energy_J_per_m"] == pytest.approx(_span_energy(emulator_path, i), rel=0.10)
     from amos.capture import read_capture
 
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
