@@ -37,7 +37,8 @@ def test_marks_at_the_crossings_pass_and_energy_is_per_scenario_metre() -> None:
     end = len(obs.foot) - 100
     ev = evaluate(SCENARIO, _obs((switch - 20, end))[0])
     assert ev.passed, [f"{c.name}: {c.detail}" for c in ev.failures]
-    assert not ev.not_checked
+    # J/m is reported; the bounds are steady-stretch values that a marked span cannot be held to
+    assert {c.name for c in ev.not_checked} == {"segment 0 sand energy", "segment 1 gravel energy"}
     sand, gravel = ev.segments
     assert (sand.observed_gait, gravel.observed_gait) == ("wave", "tetrapod")
     joules = 2.0 * SUPPLY_V * CONTROL_PERIOD_S * (switch - 20)
@@ -53,7 +54,7 @@ def test_the_last_segment_without_an_end_mark_is_not_checked_for_energy() -> Non
     checks = {c.name: c for c in ev.checks}
     assert checks["segment 1 gravel energy"].passed is None
     assert "not checked" in checks["segment 1 gravel energy"].detail
-    assert checks["segment 0 sand energy"].passed is True
+    assert checks["segment 0 sand energy"].passed is None and "steady-stretch" in checks["segment 0 sand energy"].detail
     assert checks["segment 1 gravel gait"].passed is True
     assert ev.passed
 
