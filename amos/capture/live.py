@@ -106,7 +106,6 @@ class LiveView:
         except Exception as exc:  # the SDK raises its own RuntimeError subclasses
             raise CaptureError(f"cannot serve the live view on {address}: {exc}") from exc
         self.address = LiveAddress(address.host, self._server.port)
-        self.path = str(self.address)
         self._channels: dict[str, foxglove.Channel] = {}
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=QUEUE_SIZE)
         self._published = 0
@@ -139,17 +138,12 @@ class LiveView:
 
     def write(self, topic: str, message: Mapping[str, Any] | Record, log_time_ns: int) -> None:
         """Queue ``message`` (a dict or a Record) for subscribers of ``topic``, if there are any."""
-        if self.wants(topic):
-            if isinstance(message, Record):
-                message = message.to_message()
-            self.write_encoded(topic, encode_message(message), log_time_ns)
-
-    def write_encoded(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        """Queue an already JSON-encoded message (the recorder's bytes) for ``topic``'s subscribers."""
-        if topic not in self._subscriptions.topics:
+        if not self.wants(topic):
             return
+        if isinstance(message, Record):
+            message = message.to_message()
         try:
-            self._queue.put_nowait((self._channels[topic], data, int(log_time_ns)))
+            self._queue.put_nowait((self._channels[topic], encode_message(message), int(log_time_ns)))
         except queue.Full:
             self._dropped += 1
 

@@ -89,10 +89,14 @@ class RunRecorder:
 
     def on_frame(self, frame: CameraFrame, log_time_ns: int) -> None:
         """The vision worker's frame hook (its own thread): the frame as /camera/image."""
+        live = self.live is not None and self.live.wants("/camera/image")
+        if self._active is None and not live:
+            return
+        jpeg = frame.jpeg_bytes()  # encoded once for both (a device camera's frame is encoded here)
         if self._active is not None:
-            self._guard(self._active.write_image, "/camera/image", frame.jpeg_bytes(), log_time_ns)
-        if self.live is not None:
-            self.live.write_image("/camera/image", frame.jpeg_bytes(), log_time_ns)
+            self._guard(self._active.write_image, "/camera/image", jpeg, log_time_ns)
+        if live:
+            self.live.write_image("/camera/image", jpeg, log_time_ns)
 
     def messages(self) -> int:
         """Messages the capture accepted so far."""
