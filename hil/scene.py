@@ -18,7 +18,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from amos.capture import TopicSpec
+from amos.capture import Time, TopicSpec
 from emulator.body import TORSO_LENGTH_M
 
 TOPIC_SCENE = "/emulator/scene"
@@ -77,8 +77,7 @@ def picture_from_truth(row: Mapping[str, Any]) -> RobotPicture | None:
 
 
 def _time(t_ns: int) -> dict[str, int]:
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    return {"sec": sec, "nsec": nsec}
+    return Time.of_ns(t_ns).to_message()
 
 
 def _point(x: float, y: float, z: float) -> dict[str, float]:
@@ -149,8 +148,7 @@ def _schema(props: dict[str, Any], required: list[str]) -> dict[str, Any]:
 
 
 _NUM = {"type": "number"}
-_TIME = _schema({"sec": {"type": "integer", "minimum": 0},
-                 "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}}, ["sec", "nsec"])
+_TIME = Time.SCHEMA | {"required": ["sec", "nsec"]}
 _VEC3 = _schema({"x": _NUM, "y": _NUM, "z": _NUM}, ["x", "y", "z"])
 _QUAT = _schema({"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM}, ["x", "y", "z", "w"])
 _COLOR = _schema({"r": _NUM, "g": _NUM, "b": _NUM, "a": _NUM}, ["r", "g", "b", "a"])
