@@ -22,8 +22,9 @@ _NO_CYCLE = "0.35"
 _ROWS = ("R0", "R1", "R2", "L0", "L1", "L2")
 
 
-def _labels(n: int, cycles: Sequence[Cycle]) -> np.ndarray:
-    label = np.full(n, "", dtype=object)
+def cycle_labels(n: int, cycles: Sequence[Cycle], outside: str = "") -> np.ndarray:
+    """object (n,): each step's gait label, the label of the cycle it is in (``outside`` where none)."""
+    label = np.full(n, outside, dtype=object)
     for c in cycles:
         label[c.start:c.stop] = c.gait
     return label
@@ -56,7 +57,7 @@ def plot_gait_diagram(
 
     contact = np.asarray(contact, dtype=bool)
     t_end = len(contact) * period_s
-    label = _labels(len(contact), cycles)
+    label = cycle_labels(len(contact), cycles)
     fig, ax = plt.subplots(figsize=(min(max(10.0, t_end / 2.5), 40.0), 3.8))
     for i, (start, terrain) in enumerate(segments):
         stop = segments[i + 1][0] if i + 1 < len(segments) else t_end

@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from amos.control import CONTROL_PERIOD_S
+from hil.analysis import UNKNOWN
+from hil.gait_diagram import cycle_labels
 from hil.scene import RobotPicture, picture_from_truth
 from hil.side_view import write_side_view_gif
 from hil.triage_data import RunData
@@ -56,17 +58,9 @@ def _check_time(name: str, segments: list[dict], transitions: list[dict]) -> flo
     return None
 
 
-def step_labels(run: RunData, analysis: Any) -> list[str]:
-    """Each row's gait label: the label of the analysis cycle it is in, else "unknown"."""
-    labels = ["unknown"] * run.steps
-    for cycle in analysis.cycles:
-        labels[cycle.start:cycle.stop] = [cycle.gait] * (cycle.stop - cycle.start)
-    return labels
-
-
 def write_moment_gifs(run: RunData, analysis: Any, summary: dict[str, Any], out_dir: Path) -> list[dict[str, Any]]:
     """A GIF per moment into ``out_dir/moments/``; returns what was written (name, t_s, file)."""
-    labels = step_labels(run, analysis)
+    labels = cycle_labels(run.steps, analysis.cycles, outside=UNKNOWN)
     half = round(WINDOW_S / CONTROL_PERIOD_S)
     written = []
     for k, (name, t_s) in enumerate(moments(summary)):
