@@ -358,7 +358,7 @@ def test_bad_train_requests_are_one_line_errors(corpus, tmp_path, capsys):
         Case("out in a missing folder", ("vision", "train", data, *small, "--out", str(tmp_path / "no" / "m.npz")), "error", "cannot write model"),
         Case("out is a folder", ("vision", "train", data, *small, "--out", str(tmp_path)), "error", "cannot write model"),
         Case("one fold", ("vision", "train", data, "--all", "--folds", "1", "--out", str(tmp_path / "m.npz")), "error", "at least 2 folds"),
-        Case("more folds than images", ("vision", "train", data, "--all", "--folds", "40", "--out", str(tmp_path / "m.npz")), "error", "fewer than 40 blocks"),
+        Case("more folds than images", ("vision", "train", data, "--all", "--folds", "40", "--out", str(tmp_path / "m.npz")), "error", "40 images per class"),
         Case("data is a file", ("vision", "train", str(corpus / "model.npz"), "--out", str(tmp_path / "m.npz")), "error", "not a directory"),
     ]
     tried, clean, failures = campaign(cases)
