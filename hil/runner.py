@@ -25,8 +25,12 @@ body crosses it; the stack sends the standing posture when it stops, so the
 robot stands between scenarios. Ctrl-C stops the stack cleanly (it stands)
 and the run is reported as interrupted, not failed.
 
-Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 4 skipped
+Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 5 skipped
 (the scenario needs the emulator); 130 interrupted (Ctrl-C).
+
+Several scenarios (``amos-hil run A.toml B.toml ... [--jobs N]``) each run as
+their own `amos-hil run`, N at a time on the emulator, one after another on a
+port (hil.runner_batch).
 
 Lockstep runs switch the emulator's wire time off (``--no-wire-time``): the
 57600 baud byte times only matter against a wall clock. Real-time runs ask
@@ -320,7 +324,11 @@ def run_scenario(
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", type=Path, metavar="SCENARIO", help="scenario TOML (hil/scenarios/*.toml)")
+    p.add_argument("scenario", type=Path, nargs="+", metavar="SCENARIO",
+                   help="scenario TOML (hil/scenarios/*.toml); several run one by one, or --jobs at once")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="with several scenarios: run N at once on the emulator, each with its own emulator "
+                        "and stack (default 1)")
     p.add_argument("--port", help="the robot's serial port (or a hand-started emulator's link); "
                                   "default: start the emulator")
     p.add_argument("--camera", help="with --port: the robot's camera source for the stack (needs --model)")
@@ -347,10 +355,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
+    if args.jobs < 1:
+        raise RunnerError(f"--jobs must be at least 1, got {args.jobs}")
+    if len(args.scenario) > 1:
+        from hil.runner_batch import run_batch
+
+        return run_batch(args)
     interactive = args.operator if args.operator is not None else sys.stdin.isatty()
     operator = Operator(sys.stdin, sys.stderr) if args.port is not None and interactive else None
     try:
-        result = run_scenario(args.scenario, port=args.port, runs_dir=args.runs, model=args.model,
+        result = run_scenario(args.scenario[0], port=args.port, runs_dir=args.runs, model=args.model,
                               camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
                               operator=operator, live=args.live)
     except ScenarioSkipped as exc:

@@ -11,12 +11,15 @@ class's name-sorted files, while the emulator shows the last 20 %.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import logging
 import os
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from hil.paths import DATA_ENV, MODELS_DIR, SHARED_TERRAIN
@@ -116,14 +119,33 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
 
     Trains BENCH_MODEL on TRAIN_PER_CLASS images, evenly spaced over the part of each class the
     emulator does not show (the block before image_range's start), so the bench
-    never classifies a training image.
+    never classifies a training image. Runs that need the same model at once
+    (``amos-hil run --jobs``, pytest-xdist workers) wait on a lock beside it, so one trains it.
     """
     if model.is_file():
         return model
+    model.parent.mkdir(parents=True, exist_ok=True)
+    with _exclusive(model.with_name(f".{model.name}.lock")):
+        if not model.is_file():
+            _train_bench_model(model, images, image_range)
+    return model
+
+
+@contextmanager
+def _exclusive(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``path`` (created if missing) across processes."""
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _train_bench_model(model: Path, images: Path, image_range: str | None) -> None:
     from amos.vision import VisionError
     from amos.vision.training import train_classifier
 
-    model.parent.mkdir(parents=True, exist_ok=True)
     start = float(image_range.partition(":")[0]) if image_range else 0.0
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="amos-train-") as tmp:
@@ -135,10 +157,9 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
         except VisionError as exc:
             raise RunnerError(f"cannot train a terrain model on {images}: {exc}") from None
         # save writes a temporary file of this run alone and os.replace-s it onto the model:
-        # parallel runs never share a partial file, a killed run leaves no half-written model
+        # a killed run leaves no half-written model
         classifier.save(model)
     log.warning("trained %s in %.0f s", model, time.perf_counter() - t0)
-    return model
 
 
 

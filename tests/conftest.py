@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import fcntl
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -19,26 +16,12 @@ FIXTURES = ROOT / "fixtures"
 SHARED_DATA = ROOT.parent / "shared" / "data"
 
 
-@contextmanager
-def exclusive(path: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``path`` (created if missing) across processes, e.g. pytest-xdist workers."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 @pytest.fixture(scope="session")
-def bench_model(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path | None:
+def bench_model(request: pytest.FixtureRequest) -> Path | None:
     """The bench's terrain model for the shipped camera scenarios, made where missing.
 
-    One process makes it (and the generated textures when there are no
-    terrain images) while the others (pytest-xdist workers) wait on a lock in
-    the run's shared temporary folder and then find it, so two workers never
-    write the same file. None without camera images or with --hil-model.
+    ensure_model trains it under a lock, so of several pytest-xdist workers one
+    trains and the others wait and find it. None without camera images or with --hil-model.
     """
     from hil import runner
     from hil.scenario import load_scenario
@@ -46,11 +29,10 @@ def bench_model(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPat
     if request.config.getoption("--hil-model", default=None):
         return None
     scenario = load_scenario(ROOT / "hil" / "scenarios" / "fig12a.toml")
-    with exclusive(tmp_path_factory.getbasetemp().parent / "bench-model.lock"):
-        images = runner.image_source(scenario)
-        if images is None:
-            return None
-        return runner.ensure_model(runner.default_model(images), images, scenario.camera.image_range)
+    images = runner.image_source(scenario)
+    if images is None:
+        return None
+    return runner.ensure_model(runner.default_model(images), images, scenario.camera.image_range)
 
 
 @pytest.fixture(scope="session")
