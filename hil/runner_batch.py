@@ -154,7 +154,7 @@ def _summary(results: list[tuple[Job, int, str]], jobs: int, wall_s: float) -> s
         counts[verdict(code)] = counts.get(verdict(code), 0) + 1
     head = ", ".join(f"{n} {word}" for word, n in counts.items())
     lines = [f"{len(results)} scenarios: {head} in {wall_s:.0f} s (--jobs {jobs})"]
-    width = max(len(str(job.scenario)) for job, _, _ in results)
+    width = max((len(str(job.scenario)) for job, _, _ in results), default=0)
     lines += [f"  {str(job.scenario):<{width}}  {verdict(code):<12} {job.wall_s:6.1f} s" for job, code, _ in results]
     return "\n".join(lines)
 

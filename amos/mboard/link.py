@@ -131,10 +131,29 @@ class MBoardLink:
 
     def read_sensors(self) -> SensorReading:
         """Request and return one sensor reply, re-requesting on a wrong sync byte."""
+        return self._request_sensors(b"")
+
+    def exchange(self, commands: np.ndarray) -> SensorReading:
+        """One control step: write the motor frame, then read the sensors.
+
+        Without write pauses the frame and the first sensor request go out in
+        one write: the same bytes on the line, one system call (and one wake-up
+        of the board's reader) fewer.
+        """
+        if self._write_pause_s:
+            self.write_motors(commands)
+            return self.read_sensors()
+        return self._request_sensors(encode_motors(commands))
+
+    def _request_sensors(self, frame: bytes) -> SensorReading:
+        """read_sensors, with ``frame`` (a motor frame, or nothing) written just before the first request."""
         for _ in range(self._max_rerequests + 1):
             self._discard_input()
             self._decoder.reset()
-            self._write(SENSOR_REQUEST)
+            self._write(frame + SENSOR_REQUEST)
+            if frame:
+                self._frames_sent += 1
+                frame = b""
             self._requests += 1
             reading = self._await_reply()
             if reading is not None:
@@ -146,11 +165,6 @@ class MBoardLink:
             f"no reply with a valid sync byte from {self.port} after "
             f"{self._max_rerequests + 1} requests: check the baud rate (57600) and wiring"
         )
-
-    def exchange(self, commands: np.ndarray) -> SensorReading:
-        """One control step: write the motor frame, then read the sensors."""
-        self.write_motors(commands)
-        return self.read_sensors()
 
     def close(self) -> None:
         """Close the port; later calls raise LinkClosed. Safe to call twice."""

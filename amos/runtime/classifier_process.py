@@ -186,7 +186,7 @@ class ProcessClassifier:
     def __init__(self, model_path: Path, start_timeout_s: float = 120.0, *,
                  restart_backoff_s: float = RESTART_BACKOFF_S,
                  on_start: Callable[[int], None] | None = None) -> None:
-        from amos.vision import Classification  # imported now, before the loop freezes the collector
+        from amos.vision.classification import Classification  # before the loop freezes the collector
 
         self._classification = Classification
         self._model_path = Path(model_path)

@@ -11,7 +11,7 @@ import importlib
 #: scikit-learn import.
 _HOMES = {
     "FEATURES": "options", "OBJECTS_CONFIG": "classifier", "PAPER_CONFIG": "classifier",
-    "Classification": "classifier", "TerrainClassifier": "classifier", "augment_blurred": "classifier",
+    "Classification": "classification", "TerrainClassifier": "classifier", "augment_blurred": "classifier",
     "build_pipeline": "classifier", "load_model": "classifier",
     "ImageFolder": "data", "Split": "data", "block_split": "data", "load_image_folder": "data",
     "ModelFormatError": "errors", "VisionError": "errors",

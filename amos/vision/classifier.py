@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 import numbers
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.pipeline import FeatureUnion, Pipeline
 from threadpoolctl import ThreadpoolController
 
+from amos.vision.classification import Classification
 from amos.vision.encoding import BagOfWords, pyramid_size
 from amos.vision.errors import ModelFormatError, VisionError
 from amos.vision.features import HueHistogram, SiftFeatures, SurfFeatures
@@ -55,17 +55,6 @@ PAPER_CONFIG = {
     "power": 1.0,
     "blur_augment": 0,
 }
-
-
-@dataclass(frozen=True)
-class Classification:
-    """One frame's answer. ``confidence`` is the probability of ``terrain`` (0 when unknown)."""
-
-    terrain: str
-    group: str
-    confidence: float
-    latency_ms: float
-    probabilities: dict[str, float] = field(default_factory=dict)
 
 
 def build_pipeline(
