@@ -17,7 +17,13 @@ def test_every_public_name_resolves():
         amos.vision.nothing  # noqa: B018
 
 
-def test_the_group_table_costs_no_opencv_or_sklearn():
-    code = "import sys, amos.vision.groups; print(sorted(m for m in ('cv2', 'sklearn') if m in sys.modules))"
+@pytest.mark.parametrize("module, heavy", [
+    ("amos.vision.groups", ("cv2", "sklearn")),
+    ("amos.vision.classification", ("cv2", "sklearn")),
+    ("amos.runtime.loop", ("sklearn",)),  # the camera needs OpenCV; classification is in a child process
+])
+def test_light_modules_cost_no_opencv_or_sklearn(module: str, heavy: tuple[str, ...]):
+    """scikit-learn takes 1.5 s to import: the loop's process never needs it."""
+    code = f"import sys, {module}; print(sorted(m for m in {heavy!r} if m in sys.modules))"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert done.stdout.strip() == "[]"
