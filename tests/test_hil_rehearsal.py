@@ -10,6 +10,7 @@ segment late must fail, naming the segment.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -116,10 +117,14 @@ def _span_energy(result, i: int) -> float:
     return float(run.current_A[a:b].sum()) * SUPPLY_V * run.period_s / result.scenario.segments[i].length_m
 
 
-@pytest.mark.timeout(1800)  # two lockstep runs of a course (about 2 min each on a quiet host)
+@pytest.mark.timeout(1800)  # two lockstep runs of a course (under a minute each on a quiet host)
 @pytest.mark.parametrize("name", ["fig12a", "fig12b"])
 def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
-    emulator_path = hil_run(SCENARIOS / f"{name}.toml", port=None)
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    # On a port the saving check is "not checked", so the emulator path is compared without its
+    # fixed-gait walks (test_hil_bench's test_course walks them).
+    emulator_path = hil_run(dataclasses.replace(
+        scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None)), port=None)
     rig = rehearse(name, tmp_path)
     assert rig["boundaries"] == "marks (file)"
     assert rig["passed"] == emulator_path.passed, rig["failures"]
@@ -131,7 +136,6 @@ def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str,
         assert ours["energy_J_per_m"] == pytest.approx(_span_energy(emulator_path, i), rel=0.10)
     from amos.capture import read_capture
 
-    scenario = load_scenario(SCENARIOS / f"{name}.toml")
     capture = read_capture(rig["capture"])
     assert [m.message["terrain"] for m in capture.topic("/hil/marks")] == [s.terrain for s in scenario.segments[1:]]
     _harvest_agrees_with_the_truth(capture, tmp_path / "robot" / "truth.jsonl", tmp_path / "harvest", scenario)
