@@ -11,7 +11,7 @@ import time
 import pytest
 
 from amos.capture import CaptureError
-from amos.capture.live import LiveStats, LiveView, parse_live_address
+from amos.capture.live import SERVER_STOP_S, LiveStats, LiveView, parse_live_address
 from amos.runtime import RunConfig, run_stack
 
 websockets = pytest.importorskip("websockets.sync.client")
@@ -30,7 +30,7 @@ class FoxgloveClient:
         while True:
             try:
                 self._connection = websockets.connect(
-                    url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"])
+                    url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], close_timeout=1)
                 break
             except OSError:
                 if time.monotonic() > deadline:
@@ -133,8 +133,11 @@ def test_a_client_that_never_reads_never_blocks_the_writer():
             time.sleep(0.01)
         for i in range(n):
             live.write("/x", {"i": i, "pad": "x" * 200}, i)
+        closing = time.monotonic()
+    closed_s = time.monotonic() - closing  # the SDK alone waits until the client gives up (about 50 s)
     client.close()
     assert live.stats.published + live.stats.dropped == n and live.stats.published > 0
+    assert closed_s < SERVER_STOP_S + 5, f"close took {closed_s:.1f} s: a stuck client holds the run's end"
 
 
 @pytest.mark.parametrize("text, host, port", [("8765", "127.0.0.1", 8765), ("0.0.0.0:9000", "0.0.0.0", 9000),

@@ -36,6 +36,9 @@ QUEUE_SIZE = 4096
 #: Messages the server buffers per client before it drops that client's oldest.
 CLIENT_BACKLOG = 1024
 _STOP = object()
+#: Seconds close() waits for the server to stop: the SDK waits for every client's closing
+#: handshake, and a client that has stopped reading never answers (it would hold the run's end).
+SERVER_STOP_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -163,7 +166,12 @@ class LiveView:
             return
         self._queue.put(_STOP)
         self._thread.join()
-        self._server.stop()
+        stopper = threading.Thread(target=self._server.stop, name="live-view-stop", daemon=True)
+        stopper.start()
+        stopper.join(SERVER_STOP_S)
+        if stopper.is_alive():
+            log.warning("live view: a client did not close within %.0f s; the server ends with the process",
+                        SERVER_STOP_S)
         log.info("live view closed: %d messages published, %d dropped", self._published, self._dropped)
 
     def __enter__(self) -> LiveView:
