@@ -26,7 +26,7 @@ from amos.vision.features import HueHistogram, SiftFeatures, SurfFeatures
 from amos.vision.groups import UNKNOWN, terrain_group
 from amos.vision.images import Blurred, as_uint8, is_blank
 from amos.vision.modelfile import read_model, write_model
-from amos.vision.options import DEFAULT_BLUR_AUGMENT, FEATURES, KERNELS
+from amos.vision.options import DEFAULT_BLUR_AUGMENT, DEFAULT_MAX_SIDE, FEATURES, KERNELS
 from amos.vision.surf import DEFAULT_HESSIAN_THRESHOLD
 from amos.vision.svm import KernelSvm
 
@@ -63,7 +63,7 @@ def build_pipeline(
     kernel: str = "chi2",
     C: float = 10.0,
     gamma: float | None = None,
-    max_side: int | None = 320,
+    max_side: int | None = DEFAULT_MAX_SIDE,
     max_keypoints: int | None = None,
     contrast_threshold: float = 0.01,
     root_sift: bool = False,
@@ -173,7 +173,7 @@ class TerrainClassifier(ClassifierMixin, BaseEstimator):
         kernel: str = "chi2",
         C: float = 10.0,
         gamma: float | None = None,
-        max_side: int | None = 320,
+        max_side: int | None = DEFAULT_MAX_SIDE,
         max_keypoints: int | None = None,
         contrast_threshold: float = 0.01,
         root_sift: bool = False,

@@ -17,6 +17,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from tqdm.auto import tqdm
 
 from amos.vision.images import load_frame, shrink, to_gray
+from amos.vision.options import DEFAULT_MAX_SIDE
 from amos.vision.surf import DEFAULT_HESSIAN_THRESHOLD, Surf
 
 
@@ -71,7 +72,7 @@ class SiftFeatures(_Extractor):
 
     def __init__(
         self,
-        max_side: int | None = 320,
+        max_side: int | None = DEFAULT_MAX_SIDE,
         max_keypoints: int | None = None,
         contrast_threshold: float = 0.01,
         root: bool = False,
@@ -115,7 +116,7 @@ class SurfFeatures(_Extractor):
 
     def __init__(
         self,
-        max_side: int | None = 320,
+        max_side: int | None = DEFAULT_MAX_SIDE,
         max_keypoints: int | None = None,
         hessian_threshold: float = DEFAULT_HESSIAN_THRESHOLD,
         upright: bool = False,

@@ -39,7 +39,7 @@ from amos.vision.images import as_uint8, to_gray
 #: Keypoint columns: x, y (pixels, pixel centres at integers), scale (sigma), orientation (radians), response.
 KEYPOINT_COLUMNS = ("x", "y", "scale", "orientation", "response")
 DESCRIPTOR_SIZE = 64
-#: The classifier's threshold: its frames are shrunk to 320 px and terrain is low-contrast,
+#: The classifier's threshold (chosen on frames shrunk to 320 px): terrain is low-contrast,
 #: so weak blobs carry the texture (benchmarks/RESULTS-vision.md). On full 640x360 frames
 #: 15 gives keypoint counts like OpenCV SIFT's defaults (benchmarks/RESULTS-surf.md).
 DEFAULT_HESSIAN_THRESHOLD = 2.0
@@ -303,8 +303,8 @@ class Surf:
 
     ``hessian_threshold``: minimum box-filter Hessian determinant (0..255
     intensities, each response divided by the filter area, as OpenCV's
-    SURF; the default 2 is the classifier's, for low-contrast terrain shrunk
-    to 320 px; 15 matches SIFT's keypoint counts on full 640x360 frames,
+    SURF; the default 2 is the classifier's, for low-contrast terrain on
+    shrunk frames; 15 matches SIFT's keypoint counts on full 640x360 frames,
     OpenCV's usual 100..400 suit sharp photos); ``n_octaves`` octaves of ``n_scales`` filter
     sizes each (extrema are sought in the inner ``n_scales - 2``);
     ``upright``: U-SURF, orientation 0; ``max_keypoints``: keep only the
