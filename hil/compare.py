@@ -4,9 +4,11 @@ The scenario's course is walked first by the adaptive stack as ``amos-hil
 run`` walks it (the scenario's gait table, the camera and the classifier),
 then once per fixed gait: a copy of the scenario's table with every terrain
 group mapped to the tripod, the tetrapod or the wave c (no camera: nothing
-could change the gait), same seed and course. Fixed runs last
+could change the gait), same seed and course. Fixed runs may last
 FIXED_DURATION_FACTOR times as long, because a wrong gait crosses a ground
-slowly (the tripod digs into sand at 0.02 m/s).
+slowly (the tripod digs into sand at 0.02 m/s), and stop as soon as the body
+is past the adaptive run's reach (the steps up to it are those of a walk
+that went on: lockstep runs are deterministic).
 
 A fixed run that still falls short of the adaptive run's reach walks once
 more, long enough at the speed it showed. The stretch compared is the same
@@ -47,6 +49,8 @@ FIXED_GAITS = ("tripod", "tetrapod", "wave")
 FIXED_DURATION_FACTOR = 2.5
 #: A fixed run that falls short walks again, this much longer than its speed needs.
 RETRY_MARGIN = 1.3
+#: A fixed run stops this far past the adaptive run's reach (it is measured up to the reach only).
+REACH_MARGIN_M = 0.05
 
 
 class CompareError(HilError):
@@ -177,11 +181,15 @@ def _observation(result: Any) -> Any:
     return observation_from(read_capture(result.capture), read_truth(result.run_dir / "truth.jsonl"), result.summary)
 
 
-def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path | None) -> Any:
+def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path | None,
+          reach_m: float | None = None) -> Any:
+    """One walk's observation; with reach_m it stops once the body is that far (or at its duration)."""
     from hil.runner import run_scenario
 
-    result = run_scenario(run, runs_dir=work, model=model, data=data)
-    if result.evaluation.outcome != "ok":
+    stop_at = None if reach_m is None else reach_m + REACH_MARGIN_M
+    result = run_scenario(run, runs_dir=work, model=model, data=data, stop_at_m=stop_at)
+    stopped_there = stop_at is not None and result.evaluation.outcome == "interrupted"
+    if result.evaluation.outcome != "ok" and not stopped_there:
         raise CompareError(f"the {table} run stopped early ({result.evaluation.outcome}: "
                            f"{result.summary.get('stop_reason', '?')}); see {result.capture}")
     return _observation(result)
@@ -200,13 +208,13 @@ def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | No
     x_end = _reach(adaptive_obs) if adaptive_obs is not None else 0.0
     for table in progress(tables, f"compare {scenario.name}"):
         run = plain if table == "adaptive" else fixed_scenario(scenario, table, work)
-        observed[table] = _walk(run, table, work, model, data)
+        observed[table] = _walk(run, table, work, model, data, None if table == "adaptive" else x_end)
         reach = _reach(observed[table])
         if table != "adaptive" and reach < x_end:  # slower than FIXED_DURATION_FACTOR allowed for: once more, longer
             longer = dataclasses.replace(run, duration_s=run.duration_s * RETRY_MARGIN * x_end / max(reach, 0.05))
             log.warning("%s: the %s run walked %.2f of %.2f m; walking %.0f s", scenario.name, table, reach, x_end,
                         longer.duration_s)
-            observed[table] = _walk(longer, table, work, model, data)
+            observed[table] = _walk(longer, table, work, model, data, x_end)
         x_end = _reach(observed["adaptive"])
     runs = tuple(course_energy(t, scenario, observed[t], x_end) for t in ("adaptive", *FIXED_GAITS))
     return Comparison(scenario.name, runs, work)

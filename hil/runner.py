@@ -55,12 +55,12 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
 from hil.assertions import Evaluation, evaluate
 from hil.errors import HilError
-from hil.runner_capture import merge_capture, observation_from, read_truth
+from hil.runner_capture import BodyReached, merge_capture, observation_from, read_truth
 from hil.runner_logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
 from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
 from hil.paths import DATA_ENV, DEFAULT_RUNS
@@ -153,12 +153,13 @@ def _start_emulator(scenario: Scenario, run_dir: Path, model: Path | None, data:
     return emulator, args
 
 
-def _run_stack(scenario: Scenario, args: list[str], clock: str, phases: dict[str, float]) -> dict[str, Any]:
-    """Run the stack process; its summary, with its wall and CPU seconds in phases."""
+def _run_stack(scenario: Scenario, args: list[str], clock: str, phases: dict[str, float],
+               until: Callable[[], bool] | None = None) -> dict[str, Any]:
+    """Run the stack process (stopped early once ``until()``); its summary, with its wall and CPU seconds in phases."""
     budget = scenario.duration_s * (1.5 if clock == "realtime" else 1.0) + 300
     t = time.perf_counter()
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    summary = run_stack_process(args, timeout=budget)
+    summary = run_stack_process(args, timeout=budget, until=until)
     phases["stack_process_s"] = time.perf_counter() - t
     phases["stack_run_s"] = float(summary.get("wall_s") or 0.0)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the stack and its classifier process
@@ -214,12 +215,13 @@ def _rig_run(scenario: Scenario, rig: Rig, args: list[str], phases: dict[str, fl
 
 
 def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Path | None, data: Path | None,
-                  phases: dict[str, float]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Start the emulator, run the stack against it; (summary, truth)."""
+                  phases: dict[str, float], stop_at_m: float | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Start the emulator, run the stack against it (until the body reaches stop_at_m); (summary, truth)."""
     emulator = None
     try:
         emulator, link_args = _start_emulator(scenario, run_dir, model, data, phases)
-        summary = _run_stack(scenario, args + link_args, scenario.mode, phases)
+        until = BodyReached(emulator.truth, stop_at_m) if stop_at_m is not None else None
+        summary = _run_stack(scenario, args + link_args, scenario.mode, phases, until)
     finally:
         if emulator is not None:
             cpu = emulator.cpu_s()
@@ -283,13 +285,17 @@ def run_scenario(
     marks: Path | None = None,
     operator: Operator | None = None,
     live: str | None = None,
+    stop_at_m: float | None = None,
 ) -> BenchResult:
     """Run one scenario end to end (see the module docstring) and evaluate it.
 
     data: the terrain image folder for ``images = "auto"`` (default: see terrain_data).
     With port: camera, model, clock, marks and operator as in Rig; a scenario
     that needs the emulator raises ScenarioSkipped. live: the stack serves its
-    topics to Foxglove there while it runs (``amos run --live``).
+    topics to Foxglove there while it runs (``amos run --live``). stop_at_m
+    (emulator only): stop the stack, as Ctrl-C does, once the body has walked
+    that far (the run then reads as interrupted; `amos-hil compare` walks a
+    fixed gait only as far as the adaptive run went).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -312,7 +318,7 @@ def run_scenario(
     args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock, live)
     with BenchLogs() as logs:
         if rig is None:
-            summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases)
+            summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases, stop_at_m)
         else:
             summary, truth = _rig_run(scenario, rig, args, phases), []
         evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,

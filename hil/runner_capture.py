@@ -28,6 +28,28 @@ def read_truth(path: Path) -> list[dict[str, Any]]:
     return out
 
 
+class BodyReached:
+    """Called while a run goes on: True once the emulator's truth file shows the body at or past ``x_m``.
+
+    Reads only what was appended since the last call (a cut-off last line waits for the next).
+    """
+
+    def __init__(self, truth: Path, x_m: float) -> None:
+        self.truth, self.x_m = truth, x_m
+        self._offset, self._pending = 0, ""
+
+    def __call__(self) -> bool:
+        try:
+            with self.truth.open(encoding="utf-8") as f:
+                f.seek(self._offset)
+                self._pending += f.read()
+                self._offset = f.tell()
+        except FileNotFoundError:
+            return False
+        *lines, self._pending = self._pending.split("\n")
+        return any(json.loads(line).get("x_m", 0.0) >= self.x_m for line in lines if line.strip())
+
+
 def observation_from(run: Any, truth: list[dict[str, Any]] | None = None, summary: dict[str, Any] | None = None):
     """An assertions.Observation from a RunRecord (``amos.capture.read_run``).
 

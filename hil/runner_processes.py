@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from hil.errors import HilError
 from hil.runner_logs import EMULATOR_LOG_FILE
@@ -36,6 +36,8 @@ EMULATOR_RT_PRIORITY = 40
 EMULATOR_START_S = 30.0
 #: Seconds the stack gets to stop, stand and close its capture after Ctrl-C.
 STACK_STOP_S = 30.0
+#: Seconds between looks at run_stack_process's ``until``.
+UNTIL_POLL_S = 0.1
 
 
 class RunnerError(HilError):
@@ -133,27 +135,32 @@ def _fifo(priority: int):
     return apply
 
 
-def run_stack_process(args: Sequence[str], timeout: float) -> dict[str, Any]:
+def run_stack_process(args: Sequence[str], timeout: float, until: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Run `python -m amos run ... --json` and return its summary.
 
     Ctrl-C while it runs reaches the stack as SIGINT (from the terminal, or
     passed on here): it stops cleanly, sends the standing posture and ends
     with exit 130, whose summary is returned like any other ("interrupted").
+    until: polled every UNTIL_POLL_S while the stack runs; once it returns
+    True the stack is stopped the same way.
     """
     cmd = [sys.executable, "-m", "amos", "run", *map(str, args), "--json"]
     log.info("stack: %s", " ".join(cmd))
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + timeout
     while True:
+        left = max(deadline - time.monotonic(), 0.0)
         try:
-            stdout, stderr = proc.communicate(timeout=max(deadline - time.monotonic(), 0.0))
+            stdout, stderr = proc.communicate(timeout=left if until is None else min(left, UNTIL_POLL_S))
             break
         except KeyboardInterrupt:
             log.warning("interrupted: the stack stops and stands")
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-            deadline = max(deadline, time.monotonic() + STACK_STOP_S)
+            deadline = _stop_stack(proc, deadline)
         except subprocess.TimeoutExpired:
+            if until is not None and time.monotonic() < deadline:
+                if until():
+                    deadline, until = _stop_stack(proc, deadline), None
+                continue
             proc.kill()
             proc.communicate()
             raise RunnerError(f"the stack did not finish within {timeout:.0f} s") from None
@@ -162,3 +169,10 @@ def run_stack_process(args: Sequence[str], timeout: float) -> dict[str, Any]:
     except json.JSONDecodeError:
         tail = (stderr.strip().splitlines() or ["(no output)"])[-1]
         raise RunnerError(f"the stack failed (exit {proc.returncode}): {tail}") from None
+
+
+def _stop_stack(proc: subprocess.Popen, deadline: float) -> float:
+    """SIGINT to a running stack (it stands and closes its capture); the deadline, with time to do so."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    return max(deadline, time.monotonic() + STACK_STOP_S)

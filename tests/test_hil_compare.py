@@ -112,3 +112,37 @@ def test_the_figures_and_the_mixed_course_demand_a_saving() -> None:
         assert saving is not None and 0 < saving < 1, name
     mixed = load_scenario(scenarios / "mixed.toml")
     assert {s.group for s in mixed.segments} == set(TERRAIN_GROUPS.values())
+
+
+@pytest.mark.hil
+def test_a_walk_stopped_at_a_reach_is_the_longer_walk_up_to_there(tmp_path: Path) -> None:
+    """How compare ends a fixed walk early: stopped once past the reach, every step before is the same."""
+    from amos.capture import read_run
+    from hil.runner import run_scenario
+
+    scenario = parse_scenario({"name": "reach", "duration_s": 12.0, "mode": "lockstep", "camera": {"images": "none"},
+                               "segment": [{"terrain": "floor", "length_m": 10.0}]})
+    full = run_scenario(scenario, runs_dir=tmp_path / "full")
+    short = run_scenario(scenario, runs_dir=tmp_path / "short", stop_at_m=0.4)
+    assert (full.evaluation.outcome, short.evaluation.outcome) == ("ok", "interrupted")
+    a, b = read_run(full.capture), read_run(short.capture)
+    assert b.x_m.max() >= 0.4 and b.steps < a.steps * 0.8, (b.x_m.max(), b.steps, a.steps)
+    n = b.steps
+    for field in ("x_m", "current_A", "foot", "measured"):
+        np.testing.assert_array_equal(getattr(b, field)[:n], getattr(a, field)[:n], err_msg=field)
+
+
+def test_the_reach_watcher_reads_the_truth_as_it_grows(tmp_path: Path) -> None:
+    from hil.runner_capture import BodyReached
+
+    truth = tmp_path / "truth.jsonl"
+    reached = BodyReached(truth, 1.0)
+    assert not reached()  # no file yet
+    truth.write_text('{"x_m": 0.2}\n{"x_m": 0.9', encoding="utf-8")  # the last line cut off
+    assert not reached()
+    with truth.open("a", encoding="utf-8") as f:
+        f.write('9}\n')  # x_m 0.99
+    assert not reached()
+    with truth.open("a", encoding="utf-8") as f:
+        f.write('{"x_m": 1.02}\n')
+    assert reached()
