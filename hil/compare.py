@@ -188,11 +188,12 @@ def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path 
 
     stop_at = None if reach_m is None else reach_m + REACH_MARGIN_M
     result = run_scenario(run, runs_dir=work, model=model, data=data, stop_at_m=stop_at)
-    stopped_there = stop_at is not None and result.evaluation.outcome == "interrupted"
-    if result.evaluation.outcome != "ok" and not stopped_there:
+    obs = _observation(result)
+    stopped_there = reach_m is not None and result.evaluation.outcome == "interrupted" and _reach(obs) >= reach_m
+    if result.evaluation.outcome != "ok" and not stopped_there:  # a safety stop, or Ctrl-C before the reach
         raise CompareError(f"the {table} run stopped early ({result.evaluation.outcome}: "
                            f"{result.summary.get('stop_reason', '?')}); see {result.capture}")
-    return _observation(result)
+    return obs
 
 
 def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | None = None, data: Path | None = None,
