@@ -126,9 +126,9 @@ def test_exchange_sends_the_frame_and_returns_the_reply(pty_board):
     assert board.motor_frames == [encode_motors(cmds), encode_motors(np.zeros(19))]
     assert (c.frames_sent, c.requests, c.replies, c.resyncs, c.timeouts, c.bytes_dropped) == (
         2, 2, 2, 0, 0, 0)
-    tx = b"".join(b for d, b in seen if d == "tx")
+    tx = [b for d, b in seen if d == "tx"]  # one write per step: the frame and the request together
     rx = b"".join(b for d, b in seen if d == "rx")
-    assert tx == encode_motors(cmds) + b"\x02\x00" + encode_motors(np.zeros(19)) + b"\x02\x00"
+    assert tx == [encode_motors(cmds) + b"\x02\x00", encode_motors(np.zeros(19)) + b"\x02\x00"]
     assert rx == REPLY + REPLY2
 
 
