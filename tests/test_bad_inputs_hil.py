@@ -32,18 +32,8 @@ PROGS = {"amos": "amos", "hil": "amos-hil", "emulator": "amos-emulator"}
 #: Seconds a case may take: every one must be refused at once; a case that starts serving is a failure.
 CASE_TIMEOUT_S = 60
 
-GOOD = """\
-name = "bad-inputs"
-duration_s = 4.0
-mode = "lockstep"
-
-[camera]
-images = "none"
-
-[[segment]]
-terrain = "floor"
-length_m = 5.0
-"""
+FLOOR_SHORT = (Path(__file__).resolve().parents[1] / "fixtures" / "scenarios" / "floor-short.toml").read_text(encoding="utf-8")
+GOOD = FLOOR_SHORT.replace('"floor-short"', '"bad-inputs"')
 SEGMENT = '[[segment]]\nterrain = "floor"\nlength_m = 5.0\n'
 HEAD = 'duration_s = 4.0\n[camera]\nimages = "none"\n'
 

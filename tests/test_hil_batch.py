@@ -14,18 +14,8 @@ import pytest
 from hil.cli import main as hil_main
 from hil.runner_batch import batch_exit_code
 
-FLOOR = """\
-name = "{name}"
-duration_s = 4.0
-mode = "lockstep"
-
-[camera]
-images = "none"
-
-[[segment]]
-terrain = "floor"
-length_m = 5.0
-"""
+FLOOR_SHORT = (Path(__file__).resolve().parents[1] / "fixtures" / "scenarios" / "floor-short.toml").read_text(encoding="utf-8")
+FLOOR = FLOOR_SHORT.replace('"floor-short"', '"{name}"')
 #: No faults are injected, so no exchange fails: this expectation cannot hold.
 FAILS = FLOOR + "\n[expect]\nlink_failures = [1, 100]\n"
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -11,18 +12,8 @@ from hil.replay import replay
 from hil.runner import run_scenario
 from hil.triage import triage
 
-SCENARIO = """\
-name = "replay-short"
-duration_s = 4.0
-mode = "lockstep"
-
-[camera]
-images = "none"
-
-[[segment]]
-terrain = "floor"
-length_m = 5.0
-gait = "tripod"
+FLOOR_SHORT = (Path(__file__).resolve().parents[1] / "fixtures" / "scenarios" / "floor-short.toml").read_text(encoding="utf-8")
+SCENARIO = FLOOR_SHORT.replace('"floor-short"', '"replay-short"') + """gait = "tripod"
 
 [expect]
 exit = "ok"
