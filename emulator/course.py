@@ -49,6 +49,11 @@ def group_of(terrain: str) -> str:
         raise CourseError(f"unknown terrain {terrain!r}; valid terrains: {_valid_names()}") from None
 
 
+#: The longest segment: far above any real course, low enough that a typo (1e300) is refused
+#: here rather than served (hil.scenario takes its bound from here).
+MAX_SEGMENT_M = 10_000.0
+
+
 @dataclass(frozen=True)
 class Segment:
     """A stretch of one terrain class, `length_m` long."""
@@ -60,6 +65,8 @@ class Segment:
         group_of(self.terrain)
         if not (isinstance(self.length_m, (int, float)) and math.isfinite(self.length_m) and self.length_m > 0):
             raise CourseError(f"segment length must be a positive number of metres, got {self.length_m!r}")
+        if self.length_m > MAX_SEGMENT_M:
+            raise CourseError(f"segment length {self.length_m:g} m is above {MAX_SEGMENT_M:g} m: a typo?")
 
     @property
     def group(self) -> str:

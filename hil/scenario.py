@@ -59,6 +59,7 @@ from typing import Any, Mapping
 
 from amos.gait import MAX_C
 from amos.vision.groups import TERRAIN_GROUPS
+from emulator.course import MAX_SEGMENT_M
 from hil.analysis import GAITS, UNKNOWN
 from hil.errors import HilError
 
@@ -85,7 +86,6 @@ _LEGS = ("R0", "R1", "R2", "L0", "L1", "L2")
 #: Upper bounds on values that reach timers, loops and the emulator: far above any real
 #: scenario, low enough that a typo (1e300) is refused here, not as an OverflowError later.
 MAX_DURATION_S = 30 * 24 * 3600.0
-MAX_LENGTH_M = 10_000.0
 MAX_SEED = 2**32 - 1
 MAX_FRAME_EVERY = 10_000
 MAX_LATE_MS = 60_000.0
@@ -254,7 +254,7 @@ def _segment(r: _Reader, table: Any, i: int) -> Segment:
     terrains = tuple(TERRAIN_GROUPS)
     return Segment(
         terrain=r.string(t["terrain"], f"{key}.terrain", terrains),
-        length_m=r.number(t["length_m"], f"{key}.length_m", positive=True, high=MAX_LENGTH_M),
+        length_m=r.number(t["length_m"], f"{key}.length_m", positive=True, high=MAX_SEGMENT_M),
         gait=r.string(t["gait"], f"{key}.gait", (*GAITS, UNKNOWN)) if "gait" in t else None,
         energy_J_per_m=r.bounds(t["energy_J_per_m"], f"{key}.energy_J_per_m")
         if "energy_J_per_m" in t

@@ -62,6 +62,7 @@ def test_unknown_terrain_names_the_valid_ones(tmp_path):
         ("[[segment]]\nterrain = 'sand'", "length_m"),
         ("[[segment]]\nterrain = 'sand'\nlength_m = -2", "positive"),
         ("[[segment]]\nterrain = 'sand'\nlength_m = true", "length_m"),
+        ("[[segment]]\nterrain = 'sand'\nlength_m = 1e300", "above 10000 m"),
     ],
 )
 def test_malformed_course_files(text, message):
