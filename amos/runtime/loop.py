@@ -326,12 +326,12 @@ def run_stack(
     table = load_gait_table(config.gaits)
     selector = GaitSelector(table, config.confidence_threshold, config.hysteresis_frames)
     with contextlib.ExitStack() as stack:
-        if classifier is None and config.model is not None:
-            place = classifier_placement(tuning) if realtime else None
-            classifier = stack.enter_context(contextlib.closing(ProcessClassifier(config.model, on_start=place)))
         if realtime:
             stack.enter_context(loop_cores(tuning))
         parts, problems = _open(stack, config, selector, recorder, stop)
+        if classifier is None and config.model is not None:  # after _open: its start-up records reach /log
+            place = classifier_placement(tuning) if realtime else None
+            classifier = stack.enter_context(contextlib.closing(ProcessClassifier(config.model, on_start=place)))
         for problem in problems:
             parts.rec.event("run", "warning", problem)
         if config.camera is not None:
