@@ -20,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -38,12 +38,15 @@ class Job:
     scenario: Path
     cmd: list[str]
     proc: subprocess.Popen | None = None
-    out: IO[str] = field(default_factory=lambda: tempfile.TemporaryFile("w+", encoding="utf-8"))
-    err: IO[str] = field(default_factory=lambda: tempfile.TemporaryFile("w+", encoding="utf-8"))
+    out: IO[str] | None = None
+    err: IO[str] | None = None
     started: float = 0.0
     wall_s: float = 0.0
 
     def start(self, own_session: bool) -> None:
+        """Start the run, its stdout and stderr into temporary files (no pipe to fill)."""
+        self.out = tempfile.TemporaryFile("w+", encoding="utf-8")  # noqa: SIM115 - closed in output()
+        self.err = tempfile.TemporaryFile("w+", encoding="utf-8")  # noqa: SIM115
         self.started = time.perf_counter()
         self.proc = subprocess.Popen(self.cmd, stdout=self.out, stderr=self.err, start_new_session=own_session)
 
