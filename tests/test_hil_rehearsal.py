@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.runner_model import default_model, ensure_model, image_source
+from hil.runner_model import default_model, ensure_model, image_source, terrain_data
 from hil.runner_processes import CAMERA_SIZE, EMULATOR_START_S
 from hil.scenario import Scenario, load_scenario
 
@@ -83,6 +83,14 @@ class TruthOperator(threading.Thread):
             time.sleep(0.05)
 
 
+@pytest.fixture
+def terrain_images() -> None:
+    """Rehearsals need the real terrain images: the rig path checks the model against the gait
+    table, and the generated textures' model has classes (mud, fine_gravel) it rightly refuses."""
+    if not terrain_data().is_dir():
+        pytest.skip(f"needs the terrain images at {terrain_data()}")
+
+
 def rehearse(name: str, work: Path, late: int = 0) -> dict:
     """Run a packaged scenario through `amos-hil run --port` against a hand-started emulator."""
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
@@ -119,6 +127,7 @@ def _span_energy(result, i: int) -> float:
 
 @pytest.mark.timeout(1800)  # two lockstep runs of a course (under a minute each on a quiet host)
 @pytest.mark.parametrize("name", ["fig12a", "fig12b"])
+@pytest.mark.usefixtures("terrain_images")
 def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     # On a port the saving check is "not checked", so the emulator path is compared without its
@@ -160,6 +169,7 @@ def _harvest_agrees_with_the_truth(capture, truth: Path, out: Path, scenario: Sc
 
 
 @pytest.mark.timeout(900)
+@pytest.mark.usefixtures("terrain_images")
 def test_marks_one_segment_late_fail_naming_the_segment(tmp_path: Path) -> None:
     rig = rehearse("fig12a", tmp_path, late=1)
     assert not rig["passed"]
