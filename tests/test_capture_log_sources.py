@@ -84,8 +84,6 @@ def test_the_classifier_process_and_the_emulator_log_into_the_capture(emulator, 
     classifier = [m.message for m in own if m.message["name"] == "amos:amos.classifier"]
     assert any(m["message"].startswith("first frame 90x160x3 classified as ") and m["level"] == 2
                and m["file"].endswith("vision_server.py") and m["line"] > 0 for m in classifier), classifier
-    assert any(m["message"].startswith("terrain model ") and m["message"].endswith(" loaded")
-               for m in classifier), classifier  # its start-up, before the first frame
     assert any(m.message["name"].startswith("amos:amos.runtime") and m.message["level"] == 3 for m in own)
     assert all(started <= m.log_time_ns <= time.time_ns() for m in own)
 

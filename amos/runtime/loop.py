@@ -326,12 +326,13 @@ def run_stack(
     table = load_gait_table(config.gaits)
     selector = GaitSelector(table, config.confidence_threshold, config.hysteresis_frames)
     with contextlib.ExitStack() as stack:
+        if classifier is None and config.model is not None:  # before the loop's SCHED_FIFO and core:
+            # a child started after them inherits both (and, CPU-bound at real-time priority, starves the loop)
+            place = classifier_placement(tuning) if realtime else None
+            classifier = stack.enter_context(contextlib.closing(ProcessClassifier(config.model, on_start=place)))
         if realtime:
             stack.enter_context(loop_cores(tuning))
         parts, problems = _open(stack, config, selector, recorder, stop)
-        if classifier is None and config.model is not None:  # after _open: its start-up records reach /log
-            place = classifier_placement(tuning) if realtime else None
-            classifier = stack.enter_context(contextlib.closing(ProcessClassifier(config.model, on_start=place)))
         for problem in problems:
             parts.rec.event("run", "warning", problem)
         if config.camera is not None:
