@@ -28,26 +28,34 @@ def read_truth(path: Path) -> list[dict[str, Any]]:
     return out
 
 
-class BodyReached:
-    """Called while a run goes on: True once the emulator's truth file shows the body at or past ``x_m``.
+class TruthTail:
+    """The emulator's truth file read as it grows: ``new_rows()`` gives the rows appended since the
+    last call (a cut-off last line waits for the next call)."""
 
-    Reads only what was appended since the last call (a cut-off last line waits for the next).
-    """
-
-    def __init__(self, truth: Path, x_m: float) -> None:
-        self.truth, self.x_m = truth, x_m
+    def __init__(self, truth: Path) -> None:
+        self.truth = truth
         self._offset, self._pending = 0, ""
 
-    def __call__(self) -> bool:
+    def new_rows(self) -> list[dict[str, Any]]:
         try:
             with self.truth.open(encoding="utf-8") as f:
                 f.seek(self._offset)
                 self._pending += f.read()
                 self._offset = f.tell()
         except FileNotFoundError:
-            return False
+            return []
         *lines, self._pending = self._pending.split("\n")
-        return any(json.loads(line).get("x_m", 0.0) >= self.x_m for line in lines if line.strip())
+        return [json.loads(line) for line in lines if line.strip()]
+
+
+class BodyReached:
+    """Called while a run goes on: True once the emulator's truth file shows the body at or past ``x_m``."""
+
+    def __init__(self, truth: Path, x_m: float) -> None:
+        self.tail, self.x_m = TruthTail(truth), x_m
+
+    def __call__(self) -> bool:
+        return any(row.get("x_m", 0.0) >= self.x_m for row in self.tail.new_rows())
 
 
 def observation_from(run: Any, truth: list[dict[str, Any]] | None = None, summary: dict[str, Any] | None = None):

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from hil.runner_model import default_model, ensure_model, image_source, terrain_data
+from hil.runner_capture import TruthTail
 from hil.runner_processes import CAMERA_SIZE, EMULATOR_START_S
 from hil.scenario import Scenario, load_scenario
 
@@ -66,16 +67,9 @@ class TruthOperator(threading.Thread):
         marks.write_text("", encoding="utf-8")
 
     def run(self) -> None:
-        done, offset, pending = 0, 0, ""
+        done, tail = 0, TruthTail(self.truth)
         while not self.stop.is_set() and done < len(self.targets):
-            if self.truth.is_file():
-                with self.truth.open(encoding="utf-8") as f:
-                    f.seek(offset)
-                    pending += f.read()
-                    offset = f.tell()
-            *lines, pending = pending.split("\n")
-            for line in lines:
-                row = json.loads(line)
+            for row in tail.new_rows():
                 while done < len(self.targets) and row["x_m"] >= self.targets[done]:
                     with self.marks.open("a", encoding="utf-8") as m:
                         m.write(f"{row['t_s']}  # body at {row['x_m']:.3f} m\n")
