@@ -26,6 +26,9 @@ EXIT_SIGNAL_BASE = 128
 EXIT_INTERRUPTED = EXIT_SIGNAL_BASE + 2
 #: `amos-hil run` on a port: the scenario needs the emulator (fault injection, truth); the reason is on stderr.
 EXIT_SKIPPED = 5
+#: `amos-hil run` and `replay`: nothing failed, but a check the scenario demands could not run
+#: (no truth, no marks, ...); the checks that could not run are named on stderr. Never a pass.
+EXIT_INCOMPLETE = 6
 #: The reader of stdout went away (e.g. `| head`): output stopped quietly (128 + SIGPIPE, as a shell reports).
 EXIT_BROKEN_PIPE = 141
 
@@ -48,6 +51,8 @@ HIL_EXIT_CODES: dict[int, str] = {
     EXIT_ERROR: "error, explained in one line on stderr (run, replay: or the scenario failed)",
     EXIT_USAGE: EXIT_CODES[EXIT_USAGE],
     EXIT_SKIPPED: "skipped (run on a port: the scenario needs the emulator; the reason is on stderr)",
+    EXIT_INCOMPLETE: "incomplete (run, replay: nothing failed, but a demanded check could not run; "
+                     "named on stderr)",
     EXIT_INTERRUPTED: EXIT_CODES[EXIT_INTERRUPTED] + " (run: the robot stopped and stands; not a failure)",
     EXIT_BROKEN_PIPE: EXIT_CODES[EXIT_BROKEN_PIPE],
 }

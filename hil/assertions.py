@@ -6,15 +6,24 @@ where the body was: the emulator's ground truth of its position, or on the
 robot the steps at which it crossed each boundary (``marks``: the operator,
 a light barrier, a motion-capture log). Boundaries never come from the
 stack's own decisions; with neither truth nor marks the segment and
-transition checks are "not checked" (``Check.passed`` None), never a pass or
-a fail. ``evaluate`` returns every check with its reason.
+transition checks could not run (``Check.passed`` None), never a pass or a
+fail. ``evaluate`` returns every check with its reason, and the run's
+verdict: passed (every demanded check ran and held), failed, or incomplete
+(nothing failed, but a demanded check could not run). A check a target
+cannot make by design (emulator-calibrated energy bounds without the truth)
+is not applicable there (``Check.applicable`` False) unless the scenario
+demands it (``[expect] demand_on_rig``); missing evidence (no truth, no
+marks) never is.
 
 Definitions:
 
 - a segment's span: the steps while the body is over it (truth x, or from
   its start mark to the next mark);
 - a transition: a gait switch of the stack (``/gait/decision`` with a new
-  c). Its ``settle_cycles`` count from the switch (the classification that
+  c), matched to the course's expected switches (hil.switches): one per change
+  of the expected gait, none elsewhere; a switch earlier than the camera's
+  look-ahead plus one stride allows fails, as does an expected switch that
+  never came and every extra one. Its ``settle_cycles`` count from the switch (the classification that
   triggered it) to the first of two consecutive cycles of the new gait, in
   cycles of the new gait (``settle_cycles_old``: in cycles of the old gait,
   its median period over the last three cycles before the switch);
@@ -24,8 +33,9 @@ Definitions:
   of the start gait into the first segment's gait crosses no boundary (and
   includes the delay lines filling from zero), so it is only reported: the
   first segment's gait check covers it;
-- a segment's observed gait: the majority label of its cycles once settled,
-  i.e. after the transition into it settled and before the next switch;
+- a segment's observed gait: the majority label of all its cycles once
+  settled, i.e. after the transition into it settled and before the switch
+  into the next segment's gait (extra switches inside do not end it);
 - energy per metre (paper eq. 1): Σ I·5 V·Δt / distance, with I the stack's
   decoded current. With the emulator's truth it is ``emulator.energy.measure``,
   as the sweep and calibrate measure it: over whole gait cycles of the
@@ -58,6 +68,15 @@ from hil.analysis import (
     settled_cycle,
 )
 from hil.scenario import Scenario
+from hil.switches import (
+    ExpectedSwitch,
+    Switch,
+    early_margin_m,
+    expected_switches,
+    gait_switches,
+    match_switches,
+    stride_before,
+)
 
 
 
@@ -82,17 +101,34 @@ class Observation:
     marks: tuple[int, ...] | None = None
 
 
-#: Why segment and transition checks are not checked on a run without truth or marks.
-NO_BOUNDARIES = "not checked: no boundaries (no truth and no marks: give --marks FILE or mark at each boundary)"
+#: Why segment and transition checks could not run on a run without truth or marks.
+NO_BOUNDARIES = "not run: no boundaries (no truth and no marks: give --marks FILE or mark at each boundary)"
+
+#: A run's verdicts (BenchResult adds interrupted; a scenario that cannot run on a target is skipped).
+PASSED, FAILED, INCOMPLETE, INTERRUPTED, SKIPPED = "passed", "failed", "incomplete", "interrupted", "skipped"
+VERDICTS = (PASSED, FAILED, INCOMPLETE, INTERRUPTED, SKIPPED)
 
 
 @dataclass(frozen=True)
 class Check:
-    """One check's result; ``passed`` None: not checked (``detail`` says why)."""
+    """One check's result: ``passed`` True (held), False (failed) or None (could not run: ``detail``
+    says why). ``applicable`` False: the target cannot make this check by design and the scenario
+    does not demand it there (``detail`` says why); it never makes a run incomplete."""
 
     name: str
     passed: bool | None
     detail: str
+    applicable: bool = True
+
+    @property
+    def status(self) -> str:
+        """"held", "failed", "not run" or "not applicable"."""
+        if not self.applicable:
+            return "not applicable"
+        return {True: "held", False: "failed", None: "not run"}[self.passed]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "passed": self.passed, "status": self.status, "detail": self.detail}
 
 
 @dataclass(frozen=True)
@@ -145,16 +181,28 @@ class Evaluation:
     boundary_steps: tuple[int | None, ...] = field(default=())
 
     @property
+    def verdict(self) -> str:
+        """FAILED if a check failed, else INCOMPLETE if a demanded check could not run, else PASSED."""
+        if self.failures:
+            return FAILED
+        return INCOMPLETE if self.missing else PASSED
+
+    @property
     def passed(self) -> bool:
-        return all(c.passed is not False for c in self.checks)
+        return self.verdict == PASSED
 
     @property
     def failures(self) -> list[Check]:
         return [c for c in self.checks if c.passed is False]
 
     @property
-    def not_checked(self) -> list[Check]:
-        return [c for c in self.checks if c.passed is None]
+    def missing(self) -> list[Check]:
+        """Demanded checks that could not run."""
+        return [c for c in self.checks if c.passed is None and c.applicable]
+
+    @property
+    def not_applicable(self) -> list[Check]:
+        return [c for c in self.checks if not c.applicable]
 
 
 def _round(v: Any) -> Any:
@@ -242,18 +290,6 @@ def _fault_start_s(scenario: Scenario) -> float:
     return min(times) if times else 0.0
 
 
-def gait_switches(decisions: Sequence[tuple[int, str, float]]) -> list[tuple[int, str, str]]:
-    """(step, old gait, new gait) of every decision that changed c."""
-    switches = []
-    prev_c = decisions[0][2] if decisions else None
-    prev_gait = decisions[0][1] if decisions else UNKNOWN
-    for step, gait, c in decisions[1:]:
-        if c != prev_c:
-            switches.append((step, prev_gait, gait))
-        prev_c, prev_gait = c, gait
-    return switches
-
-
 def segment_starts(scenario: Scenario, obs: Observation) -> list[int | None] | None:
     """The step each segment starts at (the first: 0; None: never reached), from the truth or the
     marks; then one more, the step the last segment ends at (None: the run ended on it).
@@ -269,18 +305,37 @@ def segment_starts(scenario: Scenario, obs: Observation) -> list[int | None] | N
 
 @dataclass(frozen=True)
 class _Context:
-    """What every check reads: the scenario, the observation, its analysis and segment starts."""
+    """What every check reads: the scenario, the observation, its analysis, segment starts and switches."""
 
     scenario: Scenario
     obs: Observation
     analysis: GaitAnalysis
     #: segment starts and the last segment's end (see segment_starts); None: no boundaries
     seg_start: list[int | None] | None
-    switches: list[tuple[int, str, str]]
+    switches: list[Switch]
+    #: the course's expected switches, those matched ({segment: switch}) and the extra ones
+    expected: list[ExpectedSwitch]
+    matched: dict[int, Switch]
+    extra: list[Switch]
 
     @property
     def starts_m(self) -> list[float]:
         return [0.0, *self.scenario.boundaries_m()]
+
+    @property
+    def has_truth(self) -> bool:
+        return self.obs.x_m is not None
+
+    def demanded_without_truth(self, kind: str) -> bool:
+        """Whether the scenario demands a check of this kind where there is no truth (the rig)."""
+        return kind in self.scenario.expect.demand_on_rig
+
+
+def _context(scenario: Scenario, obs: Observation, analysis: GaitAnalysis) -> _Context:
+    switches = gait_switches(obs.decisions)
+    expected = expected_switches(scenario, obs.decisions[0][1] if obs.decisions else None)
+    matched, extra = match_switches(expected, switches)
+    return _Context(scenario, obs, analysis, segment_starts(scenario, obs), switches, expected, matched, extra)
 
 
 def check_exit(ctx: _Context, outcome: str) -> Check:
@@ -289,68 +344,113 @@ def check_exit(ctx: _Context, outcome: str) -> Check:
                  f"expected {exp.exit}, got {outcome} ({ctx.obs.summary.get('stop_reason', '?')})")
 
 
-def _boundary_of(ctx: _Context, step: int, new: str) -> int | None:
-    """The segment a switch into `new` belongs to: the nearest crossing into a segment expecting it."""
-    segs = ctx.scenario.segments
-    if ctx.seg_start is None:
-        return None
-    cand = [i for i in range(len(segs)) if segs[i].gait == new and ctx.seg_start[i] is not None]
-    return min(cand, key=lambda i: abs(ctx.seg_start[i] - step), default=None)
+def _segment_of(ctx: _Context, switch: Switch) -> int | None:
+    return next((seg for seg, s in ctx.matched.items() if s is switch), None)
 
 
-def transition_of(ctx: _Context, step: int, old: str, new: str) -> tuple[Transition, int | None, Cycle | None]:
-    """One gait switch measured: (the transition, its segment, the cycle the new gait settled at)."""
+def transition_of(ctx: _Context, switch: Switch) -> tuple[Transition, int | None, Cycle | None]:
+    """One gait switch measured: (the transition, the segment it is the switch into, the cycle the new
+    gait settled at); the segment is None for an extra switch."""
     cycles = ctx.analysis.cycles
+    step, new = switch.step, switch.to_gait
     settled = settled_cycle(cycles, step, new)
     settle = settle_old = None
     if settled is not None:
         settle = (settled.start - step) / settled.period_steps
         before = [c.period_steps for c in cycles if c.stop <= step][-3:]
         settle_old = (settled.start - step) / float(np.median(before)) if before else None
-    seg = _boundary_of(ctx, step, new)
+    seg = _segment_of(ctx, switch)
     latency = None
-    if seg is not None and settled is not None:
+    if seg is not None and settled is not None and ctx.seg_start is not None and ctx.seg_start[seg] is not None:
         latency = (settled.start - ctx.seg_start[seg]) / settled.period_steps
-    period = ctx.obs.period_s
     return Transition(
-        at_s=step * period, from_gait=old, to_gait=new, latency_cycles=latency, settle_cycles=settle,
-        boundary_m=ctx.starts_m[seg] if seg is not None else None, settle_cycles_old=settle_old,
+        at_s=step * ctx.obs.period_s, from_gait=switch.from_gait, to_gait=new, latency_cycles=latency,
+        settle_cycles=settle, boundary_m=ctx.starts_m[seg] if seg is not None else None,
+        settle_cycles_old=settle_old,
     ), seg, settled
 
 
-def check_transition(ctx: _Context, t: Transition, seg: int) -> Check:
-    """A switch at a boundary settles within max_transition_cycles of the body crossing it."""
+def _earliest_step(ctx: _Context, seg: int, switch: Switch) -> tuple[int, str]:
+    """The earliest step the switch into segment seg may come at, and how far before the boundary
+    that is: the look-ahead plus the old gait's last stride (from the truth, or on marks at the
+    speed over the segment before)."""
+    boundary = ctx.seg_start[seg]
+    if ctx.has_truth:
+        x = ctx.obs.x_m
+        margin = early_margin_m(stride_before(ctx.analysis.cycles, x, switch.step))
+        lo = x[boundary] - margin if boundary < len(x) else ctx.starts_m[seg] - margin
+        return int(np.argmax(x >= lo)), f"{margin:.2f} m"
+    before = next(s for s in reversed(ctx.seg_start[:seg]) if s is not None)
+    steps_per_m = (boundary - before) / ctx.scenario.segments[seg - 1].length_m
+    last = [c.period_steps for c in ctx.analysis.cycles if c.stop <= switch.step][-1:]
+    margin_steps = early_margin_m(0.0) * steps_per_m + (last[0] if last else 0)
+    return int(boundary - margin_steps), f"{margin_steps:.0f} steps (look-ahead at the marked speed + one cycle)"
+
+
+def _where(ctx: _Context, step: int, boundary_m: float | None = None) -> str:
+    """"step S", with the body's position where the truth gives it (and how far before boundary_m)."""
+    x = ctx.obs.x_m
+    if x is None or not len(x):
+        return f"step {step}"
+    at = float(x[min(step, len(x) - 1)])
+    before = f", {boundary_m - at:.2f} m before the boundary" if boundary_m is not None else ""
+    return f"step {step} (body at {at:.2f} m{before})"
+
+
+def check_transition(ctx: _Context, seg: int) -> Check:
+    """The switch into segment seg's gait came, not earlier than the look-ahead allows, and settled
+    within max_transition_cycles of the body crossing the boundary."""
     limit = ctx.scenario.expect.max_transition_cycles
-    ok = t.latency_cycles is not None and t.latency_cycles <= limit
-    return Check(
-        f"transition {t.from_gait}→{t.to_gait} at {ctx.starts_m[seg]:g} m", ok,
-        f"settled {t.latency_cycles:.2f} cycles after the body crossed (limit {limit:g})"
-        if t.latency_cycles is not None else f"{t.to_gait} never settled after the switch at {t.at_s:.1f} s",
-    )
+    gait = ctx.scenario.segments[seg].gait
+    name = f"transition into {gait} at {ctx.starts_m[seg]:g} m"
+    switch = ctx.matched.get(seg)
+    if switch is None:
+        return Check(name, False, f"no switch into {gait}: the stack stayed in its gait past the boundary")
+    t, _, _ = transition_of(ctx, switch)
+    name = f"transition {t.from_gait}→{t.to_gait} at {ctx.starts_m[seg]:g} m"
+    earliest, margin = _earliest_step(ctx, seg, switch)
+    if switch.step < earliest:
+        return Check(name, False, f"switched too early, at {_where(ctx, switch.step, ctx.starts_m[seg])}: "
+                                  f"{ctx.seg_start[seg] - switch.step} steps before the body crossed; "
+                                  f"the camera's look-ahead allows {margin}")
+    if t.latency_cycles is None:
+        return Check(name, False, f"{t.to_gait} never settled after the switch at {t.at_s:.1f} s")
+    return Check(name, t.latency_cycles <= limit,
+                 f"settled {t.latency_cycles:.2f} cycles after the body crossed (limit {limit:g})")
 
 
-def check_switches(ctx: _Context) -> Check | None:
-    expected = ctx.scenario.expect.switches
-    if expected is None:
-        return None
+def check_switches(ctx: _Context) -> Check:
+    """The number of switches: the scenario's ``switches``, else one per expected change of gait
+    (with every extra switch named)."""
+    stated = ctx.scenario.expect.switches
     got = len(ctx.switches)
-    return Check("switches", got == expected, f"expected {expected} gait switch(es), got {got}")
+    if stated is not None:
+        return Check("switches", got == stated, f"expected {stated} gait switch(es), got {got}")
+    if ctx.seg_start is None:
+        return Check("switches", None, NO_BOUNDARIES)
+    reached = [e for e in ctx.expected if ctx.seg_start[e.segment] is not None]
+    extra = "; ".join(f"{s.from_gait}→{s.to_gait} at {_where(ctx, s.step)}" for s in ctx.extra)
+    return Check("switches", not ctx.extra and len(ctx.matched) >= len(reached),
+                 f"expected {len(reached)} gait switch(es) (one per change of the course's gait), "
+                 f"got {got}" + (f"; extra: {extra}" if extra else ""))
 
 
 def _transitions(ctx: _Context) -> tuple[list[Transition], dict[int, int], list[Check]]:
     """Every switch measured, the step each segment's gait settled at, and the boundary checks."""
     transitions: list[Transition] = []
     settle_step: dict[int, int] = {}  # segment index → step its gait settled
-    checks: list[Check] = []
-    for step, old, new in ctx.switches:
-        t, seg, settled = transition_of(ctx, step, old, new)
+    for switch in ctx.switches:
+        t, seg, settled = transition_of(ctx, switch)
         transitions.append(t)
         if seg is not None and settled is not None:
-            settle_step.setdefault(seg, settled.start)
-        if seg is not None and seg > 0:  # the first segment has no boundary: the start is checked by its gait
-            checks.append(check_transition(ctx, t, seg))
+            settle_step[seg] = settled.start
+    # the first segment has no boundary: the start is checked by its gait
+    boundaries = [e.segment for e in ctx.expected if e.segment > 0]
     if ctx.seg_start is None:
-        checks += [Check(f"transition at {b:g} m", None, NO_BOUNDARIES) for b in ctx.scenario.boundaries_m()]
+        checks = [Check(f"transition into {ctx.scenario.segments[i].gait} at {ctx.starts_m[i]:g} m", None,
+                        NO_BOUNDARIES) for i in boundaries]
+    else:
+        checks = [check_transition(ctx, i) for i in boundaries if ctx.seg_start[i] is not None]
     return transitions, settle_step, checks
 
 
@@ -372,19 +472,27 @@ def _start_settle(ctx: _Context, gait: str) -> int | None:
     return None if settled is None else settled.start
 
 
+def _next_switch_step(ctx: _Context, i: int) -> int | None:
+    """The step of the switch into the next segment's gait (it may come before the body leaves i)."""
+    nxt = next((e.segment for e in ctx.expected if e.segment > i), None)
+    switch = ctx.matched.get(nxt) if nxt is not None else None
+    return switch.step if switch is not None else None
+
+
 def measure_segment(ctx: _Context, i: int, span: tuple[int, int, bool], settled_at: int | None
                     ) -> tuple[SegmentResult, Counter]:
-    """Segment i's observed gait (over its settled cycles), duty factor and energy."""
+    """Segment i's observed gait (over all its settled cycles), duty factor and energy."""
     seg = ctx.scenario.segments[i]
     a, b, left = span
     lo = max(a, settled_at if settled_at is not None else a)
-    hi = min([b, *[s for s, _, _ in ctx.switches if s > lo]])
+    nxt = _next_switch_step(ctx, i)
+    hi = min(b, nxt) if nxt is not None and nxt > lo else b
     inside = [c for c in ctx.analysis.cycles if lo <= c.start and c.stop <= hi]
     counts = Counter(c.gait for c in inside)
     observed = counts.most_common(1)[0][0] if inside else UNKNOWN
     steps = np.concatenate([np.arange(c.start, c.stop) for c in inside]) if inside else np.arange(0)
     duty = float(ctx.analysis.contact[steps].mean()) if steps.size else None
-    dist, e_per_m = _energy(ctx.obs, a, b, seg.length_m if left else None, [s for s, _, _ in ctx.switches],
+    dist, e_per_m = _energy(ctx.obs, a, b, seg.length_m if left else None, [s.step for s in ctx.switches],
                             ctx.analysis.cycles)
     period = ctx.obs.period_s
     return SegmentResult(seg.terrain, seg.gait, observed, duty, e_per_m, a * period, b * period, dist,
@@ -405,11 +513,14 @@ def check_segment_energy(ctx: _Context, i: int, result: SegmentResult) -> Check:
     lo_e, hi_e = ctx.scenario.segments[i].energy_J_per_m
     e = result.energy_J_per_m
     name = f"segment {i} {result.terrain} energy"
-    if e is None and ctx.obs.x_m is None and result.distance_m is None:
-        return Check(name, None, "not checked: the run ended on this segment (no mark where the body left it)")
-    if ctx.obs.x_m is None:
-        return Check(name, None, f"not checked: {e:.1f} J/m over the marked span, transients included; the "
-                                 "bounds are steady-stretch values, which need the body's position at every step")
+    if not ctx.has_truth:
+        demanded = ctx.demanded_without_truth("energy")
+        if e is None:
+            return Check(name, None, ("not run" if demanded else "not applicable on the rig")
+                         + ": the run ended on this segment (no mark where the body left it)", demanded)
+        return Check(name, None, ("not run" if demanded else "not applicable on the rig")
+                     + f": {e:.1f} J/m over the marked span, transients included; the bounds are "
+                       "steady-stretch values, which need the body's position at every step", demanded)
     return Check(
         name, e is not None and lo_e <= e <= hi_e,
         f"{e:.1f} J/m, bounds [{lo_e:g}, {hi_e:g}]" if e is not None else "no distance walked to divide by",
@@ -417,14 +528,15 @@ def check_segment_energy(ctx: _Context, i: int, result: SegmentResult) -> Check:
 
 
 def _unbounded_segments(ctx: _Context) -> tuple[list[SegmentResult], list[Check]]:
-    """Without boundaries: every segment, and each of its checks, not checked."""
+    """Without boundaries: every segment, and each of its checks, could not run."""
     results, checks = [], []
     for i, seg in enumerate(ctx.scenario.segments):
         results.append(SegmentResult(seg.terrain, seg.gait, "not checked", None, None, None, None, None, 0))
         if seg.gait is not None:
             checks.append(Check(f"segment {i} {seg.terrain} gait", None, NO_BOUNDARIES))
         if seg.energy_J_per_m is not None:
-            checks.append(Check(f"segment {i} {seg.terrain} energy", None, NO_BOUNDARIES))
+            checks.append(Check(f"segment {i} {seg.terrain} energy", None, NO_BOUNDARIES,
+                                ctx.has_truth or ctx.demanded_without_truth("energy")))
     return results, checks
 
 
@@ -505,8 +617,7 @@ def check_loop_jitter(ctx: _Context, loop: dict[str, float | None]) -> Check | N
 
 def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None) -> Evaluation:
     """Every check of the scenario's expectations against the observation."""
-    ctx = _Context(scenario, obs, analyze(obs.foot, rule or GaitRule()), segment_starts(scenario, obs),
-                   gait_switches(obs.decisions))
+    ctx = _context(scenario, obs, analyze(obs.foot, rule or GaitRule()))
     outcome = outcome_of(obs.summary)
     transitions, settle_step, transition_checks = _transitions(ctx)
     segments, segment_checks = _segments(ctx, settle_step)

@@ -227,7 +227,9 @@ def with_saving_check(evaluation: Any, scenario: Scenario, obs: Any, *, port: st
     from hil.assertions import Check, saving_check
 
     if port is not None:
-        check = Check("adaptive saving", None, "not checked: the distances need the emulator's ground truth")
+        demanded = "adaptive_saving" in scenario.expect.demand_on_rig
+        check = Check("adaptive saving", None, ("not run" if demanded else "not applicable on the rig")
+                      + ": the comparison walks the fixed gaits on the emulator, with its ground truth", demanded)
         return dataclasses.replace(evaluation, checks=(*evaluation.checks, check))
     if evaluation.outcome != "ok":
         check = Check("adaptive saving", False, f"not compared: the adaptive run stopped early ({evaluation.outcome})")

@@ -6,9 +6,12 @@ record, key ``scenario_toml``, which ``amos-hil run`` stores), else from
 The observation is rebuilt with the runner's own ``observation_from`` from
 the capture's ``amos.capture.run_record`` (stack topics, /emulator/truth,
 /run/summary), and checked by
-``hil.assertions.evaluate``: a replay gives the live run's verdict. Output is
-``amos-hil run``'s table or JSON (plus ``"replay": true``); exit 0 on pass,
-1 on fail.
+``hil.assertions.evaluate``: a replay gives the live run's verdict. A check
+that cannot be re-run offline (``adaptive saving``: it walks the fixed gaits
+on the emulator) keeps the live run's recorded result, said so in its
+detail; without one it could not run. Output is ``amos-hil run``'s table or
+JSON (plus ``"replay": true``); the exit code is the verdict's, as for
+``amos-hil run`` (0 passed, 1 failed, 6 incomplete).
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import time
 import tomllib
 from pathlib import Path
@@ -70,6 +72,7 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
 
     from hil.assertions import evaluate
     from hil.runner import BenchResult, observation_from
+    from hil.runner_report import boundary_source
     from hil.runner_marks import marks_of
 
     t0 = time.perf_counter()
@@ -81,7 +84,7 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
         obs = dataclasses.replace(obs, marks=marks_of(capture))
     if len(obs.foot) == 0:
         raise TriageError(f"{capture.path}: no control steps recorded, nothing to check")
-    evaluation = evaluate(sc, obs)
+    evaluation = with_offline_checks(evaluate(sc, obs), sc, capture)
     if diagram is not None:
         from hil.gait_diagram import plot_gait_diagram
 
@@ -94,7 +97,9 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
     else:
         diagram = capture.path.parent / "gait.png"
     result = BenchResult(sc, evaluation, summary, capture.path.parent, capture.path, diagram,
-                         time.perf_counter() - t0)
+                         time.perf_counter() - t0,
+                         boundaries=boundary_source(obs.x_m is not None, obs.marks is not None, False)
+                         .replace("operator", "recorded"))
     info = {
         "lost": {"complete": capture.complete, "lost_bytes": capture.lost_bytes,
                  "lost_messages": capture.lost_messages},
@@ -102,6 +107,35 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
         "recorded": recorded_verdict(capture, result),
     }
     return result, info
+
+
+#: Checks a replay cannot re-run (they need more walks on the emulator): name → why.
+OFFLINE_ONLY = {"adaptive saving": "the comparison walks the fixed gaits on the emulator"}
+
+
+def _stored_checks(capture: Any) -> dict[str, dict[str, Any]]:
+    """The live run's recorded checks by name (the last /hil/assertions record)."""
+    stored = [m.message for m in capture.topic(ASSERTIONS_TOPIC) if isinstance(m.message.get("checks"), list)]
+    checks = stored[-1]["checks"] if stored else []
+    return {c["name"]: c for c in checks if isinstance(c, dict) and isinstance(c.get("name"), str)}
+
+
+def with_offline_checks(evaluation: Any, sc: Any, capture: Any) -> Any:
+    """The evaluation plus the checks the scenario demands that a replay cannot re-run: the live
+    run's recorded result (so named), else could not run."""
+    from hil.assertions import Check
+
+    if sc.expect.adaptive_saving_min is None:
+        return evaluation
+    name = "adaptive saving"
+    live = _stored_checks(capture).get(name)
+    if live is not None and live.get("passed") in (True, False, None):
+        check = Check(name, live["passed"], f"recorded by the live run ({OFFLINE_ONLY[name]}; not re-run "
+                                            f"offline): {live.get('detail', '')}", live.get("status") != "not applicable")
+    else:
+        check = Check(name, None, f"not run: {OFFLINE_ONLY[name]}, which a replay cannot do, and the "
+                                  "capture holds no result of the live run")
+    return dataclasses.replace(evaluation, checks=(*evaluation.checks, check))
 
 
 def recorded_verdict(capture: Any, result: Any) -> dict[str, Any] | None:
@@ -116,7 +150,7 @@ def recorded_verdict(capture: Any, result: Any) -> dict[str, Any] | None:
     live = {c.get("name"): c.get("passed") for c in stored[-1]["checks"] if isinstance(c, dict)}
     now = {c.name: c.passed for c in result.evaluation.checks}
     differs = sorted(n for n in set(live) | set(now) if live.get(n) != now.get(n))
-    return {"passed": stored[-1].get("passed"), "differs": differs}
+    return {"passed": stored[-1].get("passed"), "verdict": stored[-1].get("verdict"), "differs": differs}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -131,7 +165,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from hil.runner import format_table
+    from hil.runner import format_table, verdict_exit
 
     result, info = replay(args.capture, args.scenario, args.diagram)
     lost, losses, recorded = info["lost"], info["losses"], info["recorded"]
@@ -146,13 +180,11 @@ def _main(args: argparse.Namespace) -> int:
             print(f"capture damaged: {len(losses['lost_chunks'])} unreadable chunk(s), {losses['lost_steps']} "
                   f"steps ({losses['lost_s']:.2f} s) without records")
         if recorded is not None and recorded["differs"]:
-            print(f"the live run's recorded verdict was {'PASSED' if recorded['passed'] else 'FAILED'}; "
+            was = recorded["verdict"] or ("passed" if recorded["passed"] else "failed")
+            print(f"the live run's recorded verdict was {was.upper()}; "
                   f"the replay differs on: {', '.join(recorded['differs'])} "
                   "(analysis or assertion code, or the scenario, changed since the run)")
         elif recorded is not None:
             print("same checks and results as the live run's recorded verdict")
-    if not result.passed:
-        for c in result.evaluation.failures:
-            print(f"amos-hil: {result.scenario.name} failed: {c.name}: {c.detail}", file=sys.stderr)
-    return 0 if result.passed else 1
+    return verdict_exit(result)
 

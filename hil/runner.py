@@ -6,7 +6,9 @@ ground truth. With ``--port`` it drives the real robot, or an emulator an
 operator started by hand as a stand-in: no truth, so the segment boundaries
 come from marks (hil.runner_marks: the operator's Enter presses, or
 ``--marks FILE``), never from the stack's own gait switches; without marks
-the segment checks are "not checked". The stack's clock is real time on a
+the segment checks cannot run and the run is incomplete, never passed. On
+the emulator the truth is always there: a missing, empty or damaged truth
+file is a bench error (the run is not judged). The stack's clock is real time on a
 port unless ``--clock lockstep`` (against an emulator started with ``--mode
 lockstep``). A scenario that needs the emulator (fault injection, truth-only
 checks) is skipped on a port with its reason. With ``--camera`` the model
@@ -26,7 +28,8 @@ robot stands between scenarios. Ctrl-C stops the stack cleanly (it stands)
 and the run is reported as interrupted, not failed.
 
 Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 5 skipped
-(the scenario needs the emulator); 130 interrupted (Ctrl-C).
+(the scenario needs the emulator); 6 incomplete (nothing failed, but a
+demanded check could not run: each is named); 130 interrupted (Ctrl-C).
 
 Several scenarios (``amos-hil run A.toml B.toml ... [--jobs N]``) each run as
 their own `amos-hil run`, N at a time on the emulator, one after another on a
@@ -57,10 +60,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
-from hil.assertions import Evaluation, evaluate
+from amos.exit_codes import EXIT_ERROR, EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, EXIT_SKIPPED
+from hil.assertions import Evaluation, evaluate, outcome_of
 from hil.errors import HilError
-from hil.runner_capture import BodyReached, merge_capture, observation_from, read_truth
+from hil.runner_capture import BodyReached, check_truth_covers, merge_capture, observation_from, read_truth
 from hil.runner_logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
 from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
 from hil.paths import DATA_ENV, DEFAULT_RUNS
@@ -72,7 +75,7 @@ from hil.runner_processes import (
     RunnerError,
     run_stack_process,
 )
-from hil.runner_report import BenchResult, checks_record, draw_diagram, format_table
+from hil.runner_report import BenchResult, boundary_source, checks_record, draw_diagram, format_table
 from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
@@ -125,6 +128,8 @@ def stack_args(scenario: Scenario, record: Path, clock: str, live: str | None = 
         args += ["--classifier-timeout", f"{LOCKSTEP_CLASSIFIER_TIMEOUT_S:g}"]
     if scenario.gait_table_path() is not None:
         args += ["--gaits", str(scenario.gait_table_path())]
+    if scenario.hysteresis_frames is not None:
+        args += ["--hysteresis", str(scenario.hysteresis_frames)]
     if live is not None:
         args += ["--live", live]
     return args
@@ -246,6 +251,8 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     if not stack_mcap.is_file():
         raise RunnerError(f"the stack wrote no capture at {stack_mcap}")
     stack_capture = read_capture(stack_mcap)
+    if rig is None and outcome_of(summary) == "ok":  # a run cut short by a fault ends before its truth does
+        check_truth_covers(truth, int(summary.get("steps") or 0), run_dir / "truth.jsonl")
     obs = observation_from(stack_capture, truth, summary)
     marks = rig.marks_for(scenario, stack_capture) if rig is not None else None
     records: list[dict[str, Any]] = []
@@ -262,6 +269,7 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
                                        runs_dir=run_dir, model=model, data=data)
     capture = merge_capture(stack_capture, run_dir / "capture.mcap", truth, checks_record(evaluation),
                             {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower(),
+                             "hil_verdict": evaluation.verdict,
                              # the scenario's text, so that `amos-hil replay` can check the capture alone
                              "scenario_toml": scenario.path.read_text(encoding="utf-8") if scenario.path else ""},
                             marks=records, emulator_logs=read_emulator_logs(run_dir / EMULATOR_LOG_FILE),
@@ -269,7 +277,7 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     stack_mcap.unlink()
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
-    source = "truth" if truth else "none" if marks is None else "marks (file)" if rig.marks else "marks (operator)"
+    source = boundary_source(bool(truth), marks is not None, rig is not None and rig.marks is not None)
     return evaluation, capture, diagram, source
 
 
@@ -382,6 +390,16 @@ def _main(args: argparse.Namespace) -> int:
     if result.interrupted:
         print(f"amos-hil: {result.scenario.name} interrupted: the robot stopped and stands", file=sys.stderr)
         return EXIT_INTERRUPTED
+    return verdict_exit(result)
+
+
+def verdict_exit(result: BenchResult) -> int:
+    """Name on stderr what failed or could not run; the verdict's exit code (see amos.exit_codes)."""
+    name = result.scenario.name
     for c in result.evaluation.failures:
-        print(f"amos-hil: {result.scenario.name} failed: {c.name}: {c.detail}", file=sys.stderr)
-    return 0 if result.passed else 1
+        print(f"amos-hil: {name} failed: {c.name}: {c.detail}", file=sys.stderr)
+    if result.evaluation.failures:
+        return EXIT_ERROR
+    for c in result.evaluation.missing:
+        print(f"amos-hil: {name} incomplete: {c.name}: {c.detail}", file=sys.stderr)
+    return EXIT_INCOMPLETE if result.evaluation.missing else EXIT_OK

@@ -7,7 +7,8 @@ another: one robot walks one course at a time, standing between them.
 
 Each run's table (or JSON) and its stderr are printed when it ends, then a
 summary. Exit code: 1 if any run failed or could not run, else 130 if one was
-interrupted, else 5 if every run was skipped, else 0. Ctrl-C stops the runs
+interrupted, else 6 if one was incomplete, else 5 if every run was skipped,
+else 0. Ctrl-C stops the runs
 in progress (each robot stands) and starts no more.
 """
 
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from amos.exit_codes import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, EXIT_SKIPPED
+from amos.exit_codes import EXIT_ERROR, EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, EXIT_SKIPPED
 from hil.runner_processes import RunnerError
 
 #: Seconds between looks at the running children.
@@ -147,7 +148,7 @@ def _report(job: Job, as_json: bool) -> str:
 
 def verdict(code: int) -> str:
     """One word for a run's exit code."""
-    return {EXIT_OK: "passed", EXIT_ERROR: "failed", EXIT_SKIPPED: "skipped",
+    return {EXIT_OK: "passed", EXIT_ERROR: "failed", EXIT_SKIPPED: "skipped", EXIT_INCOMPLETE: "incomplete",
             EXIT_INTERRUPTED: "interrupted"}.get(code, f"error (exit {code})")
 
 
@@ -163,11 +164,14 @@ def _summary(results: list[tuple[Job, int, str]], jobs: int, wall_s: float) -> s
 
 
 def batch_exit_code(codes: list[int]) -> int:
-    """1 if any run failed or errored, else 130 if one was interrupted, else 5 if all were skipped, else 0."""
-    if any(code not in (EXIT_OK, EXIT_SKIPPED, EXIT_INTERRUPTED) for code in codes):
+    """1 if any run failed or errored, else 130 if one was interrupted, else 6 if one was incomplete,
+    else 5 if all were skipped, else 0."""
+    if any(code not in (EXIT_OK, EXIT_SKIPPED, EXIT_INTERRUPTED, EXIT_INCOMPLETE) for code in codes):
         return EXIT_ERROR
     if EXIT_INTERRUPTED in codes:
         return EXIT_INTERRUPTED
+    if EXIT_INCOMPLETE in codes:
+        return EXIT_INCOMPLETE
     if codes and all(code == EXIT_SKIPPED for code in codes):
         return EXIT_SKIPPED
     return EXIT_OK

@@ -10,22 +10,53 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from hil.errors import HilError
 from hil.runner_marks import MARK_SCHEMA, MARKS_TOPIC
 
 _TOPIC_TRUTH = "/emulator/truth"
 _TOPIC_ASSERT = "/hil/assertions"
 
 
+class TruthError(HilError):
+    """An emulator run without its whole ground truth: the bench cannot judge it."""
+
+
 def read_truth(path: Path) -> list[dict[str, Any]]:
-    if not path.is_file():
-        return []
+    """The emulator's truth rows (one JSON object a line; a last line cut off as it stopped is dropped).
+
+    Raises TruthError when the file is missing, empty or damaged: an emulator run is never
+    judged without its truth.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TruthError(f"the emulator's truth {path} cannot be read ({exc}): the run is not judged") from None
+    lines = text.split("\n")
     out = []
-    for line in path.read_text(encoding="utf-8").splitlines():
+    for k, line in enumerate(lines):
+        if not line.strip():
+            continue
         try:
-            out.append(json.loads(line))
+            row = json.loads(line)
         except json.JSONDecodeError:
-            break  # a line cut off when the emulator stopped
+            if k == len(lines) - 1:  # no newline after it: cut off when the emulator stopped
+                break
+            raise TruthError(f"the emulator's truth {path} is damaged at line {k + 1}: the run is not judged") from None
+        if not isinstance(row, dict) or not isinstance(row.get("x_m"), (int, float)):
+            raise TruthError(f"the emulator's truth {path} is damaged at line {k + 1} (no body position x_m): "
+                             "the run is not judged")
+        out.append(row)
+    if not out:
+        raise TruthError(f"the emulator's truth {path} is empty: the run is not judged")
     return out
+
+
+def check_truth_covers(truth: Sequence[dict[str, Any]], steps: int, path: Path) -> None:
+    """Raise TruthError unless the truth reaches the stack's last step (its frame count)."""
+    last = max(int(row.get("frames", row.get("step", 0)) or 0) for row in truth)
+    if last < steps:
+        raise TruthError(f"the emulator's truth {path} ends at frame {last} of the stack's {steps} steps: "
+                         "the run is not judged")
 
 
 class TruthTail:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hil.assertions import Evaluation
+from hil.assertions import INTERRUPTED, Evaluation
 from hil.scenario import Scenario
 
 
@@ -24,8 +24,8 @@ class BenchResult:
     #: Wall seconds of the run's phases (model_s, emulator_start_s, stack_process_s, stack_run_s,
     #: check_s) and CPU seconds of the stack (with its classifier process) and the emulator.
     phases: dict[str, float] = field(default_factory=dict)
-    #: Where the segment boundaries came from: "truth", "marks (file)", "marks (operator)" or "none".
-    boundaries: str = "truth"
+    #: Where the segment boundaries came from (see boundary_source).
+    boundaries: str = "none"
 
     @property
     def passed(self) -> bool:
@@ -38,12 +38,14 @@ class BenchResult:
 
     @property
     def verdict(self) -> str:
-        return "INTERRUPTED" if self.interrupted else ("PASSED" if self.passed else "FAILED")
+        """passed, failed, incomplete (hil.assertions.Evaluation.verdict) or interrupted."""
+        return INTERRUPTED if self.interrupted else self.evaluation.verdict
 
     def to_dict(self) -> dict[str, Any]:
         ev = self.evaluation
         return {
             "scenario": self.scenario.name,
+            "verdict": self.verdict,
             "passed": ev.passed,
             "interrupted": self.interrupted,
             "outcome": ev.outcome,
@@ -51,9 +53,10 @@ class BenchResult:
             "segments": [s.to_dict() for s in ev.segments],
             "transitions": [t.to_dict() for t in ev.transitions],
             "loop": ev.loop,
-            "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in ev.checks],
+            "checks": [c.to_dict() for c in ev.checks],
             "failures": [f"{c.name}: {c.detail}" for c in ev.failures],
-            "not_checked": [f"{c.name}: {c.detail}" for c in ev.not_checked],
+            "not_run": [f"{c.name}: {c.detail}" for c in ev.missing],
+            "not_applicable": [f"{c.name}: {c.detail}" for c in ev.not_applicable],
             "analysis": ev.analysis.to_dict(),
             "capture": str(self.capture),
             "gait_diagram": str(self.diagram),
@@ -65,13 +68,22 @@ class BenchResult:
         }
 
 
-_MARK = {True: "ok  ", False: "FAIL", None: "--  "}
+_MARK = {"held": "ok  ", "failed": "FAIL", "not run": "MISS", "not applicable": "n/a "}
+
+
+def boundary_source(truth: bool, marks: bool, marks_file: bool) -> str:
+    """Where a run's segment boundaries came from: "truth", "marks (file)", "marks (operator)" or "none"."""
+    if truth:
+        return "truth"
+    if marks:
+        return "marks (file)" if marks_file else "marks (operator)"
+    return "none"
 
 
 def format_table(result: BenchResult) -> str:
     """The human-readable report of a run."""
     ev = result.evaluation
-    lines = [f"{result.scenario.name}: {result.verdict} (outcome {ev.outcome}, {result.summary.get('steps')} steps, "
+    lines = [f"{result.scenario.name}: {result.verdict.upper()} (outcome {ev.outcome}, {result.summary.get('steps')} steps, "
              f"{result.wall_s:.1f} s, boundaries from {result.boundaries})", ""]
     lines.append(f"{'segment':<10} {'expected':<9} {'observed':<11} {'duty':>5} {'J/m':>8} {'from s':>7} {'to s':>7}")
     for s in ev.segments:
@@ -91,7 +103,10 @@ def format_table(result: BenchResult) -> str:
         lines += ["", f"loop period {ev.loop['period_ms']:.2f} ms, jitter p99 {ev.loop['jitter_p99_ms']:.2f} ms"]
         lines += [f"  warning: {w}" for w in result.summary.get("warnings", ()) if "real-time priority" in w]
     lines += ["", "checks:"]
-    lines += [f"  {_MARK[c.passed]} {c.name}: {c.detail}" for c in ev.checks]
+    lines += [f"  {_MARK[c.status]} {c.name}: {c.detail}" for c in ev.checks]
+    if ev.missing:
+        lines += ["", f"incomplete: {len(ev.missing)} demanded check(s) could not run: "
+                      + ", ".join(c.name for c in ev.missing)]
     lines += ["", f"capture       {result.capture}", f"gait diagram  {result.diagram}"]
     return "\n".join(lines)
 
@@ -99,9 +114,10 @@ def format_table(result: BenchResult) -> str:
 def checks_record(evaluation: Evaluation) -> dict[str, Any]:
     """The /hil/assertions message of a run: verdict, checks, segments and transitions."""
     return {
+        "verdict": evaluation.verdict,
         "passed": evaluation.passed,
-        "not_checked": len(evaluation.not_checked),
-        "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in evaluation.checks],
+        "not_run": len(evaluation.missing),
+        "checks": [c.to_dict() for c in evaluation.checks],
         "segments": [s.to_dict() for s in evaluation.segments],
         "transitions": [t.to_dict() for t in evaluation.transitions],
     }

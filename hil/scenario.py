@@ -10,6 +10,7 @@ A scenario is TOML::
     frame_every = 4                  # classify every K-th control step
     gaits = "default"                # the packaged gait table, or a TOML path (relative to this file)
     start_c = 0.19                   # optional: c before the first classification
+    hysteresis_frames = 3            # optional: the stack's --hysteresis (frames of a new group)
     requires = "emulator"            # optional: the scenario cannot run on the real robot
     requires_reason = "injects dropped replies"  # why (shown when it is skipped on a port)
 
@@ -39,6 +40,12 @@ A scenario is TOML::
     stuck_legs = ["R1"]              # optional: exactly these legs stop stepping after a fault
     adaptive_saving_min = 0.05       # optional (emulator): adaptive uses ≥ 5 % less energy per metre
                                      # over the course than the best fixed gait (hil.compare)
+    demand_on_rig = ["energy"]       # optional: checks the rig cannot make by design that the run
+                                     # still demands there ("energy", "adaptive_saving"); without
+                                     # them a rig run is incomplete instead of their being "not applicable"
+
+``switches`` defaults to one per change of the course's expected gait
+(hil.switches); state it where a segment without a ``gait`` must cause none.
 
 A scenario with ``[faults]`` or a truth-only expectation (``min_distance_m``,
 ``stuck_legs``) requires the emulator whether it says so or not; on a real
@@ -72,7 +79,7 @@ EXITS = ("ok", "link-lost", "link-failures", "interrupted", "error")
 _FAULT_KEYS = {"corrupt_rate", "drop_rate", "late_rate", "late_ms", "stuck_servo", "disconnect_at"}
 _TOP_KEYS = {
     "name", "description", "duration_s", "mode", "seed", "frame_every", "gaits", "start_c",
-    "camera", "segment", "faults", "expect", "requires", "requires_reason",
+    "hysteresis_frames", "camera", "segment", "faults", "expect", "requires", "requires_reason",
 }
 #: What a scenario may require: "emulator" (fault injection, ground truth).
 REQUIRES = ("emulator",)
@@ -81,7 +88,10 @@ _CAMERA_KEYS = {"images", "image_range"}
 _EXPECT_KEYS = {
     "exit", "max_transition_cycles", "switches", "min_cycles", "min_distance_m",
     "loop_period_ms", "loop_jitter_p99_ms", "link_failures", "stuck_legs", "adaptive_saving_min",
+    "demand_on_rig",
 }
+#: Checks a scenario may demand on the rig although the rig cannot make them by design.
+RIG_DEMANDS = ("energy", "adaptive_saving")
 _LEGS = ("R0", "R1", "R2", "L0", "L1", "L2")
 #: Upper bounds on values that reach timers, loops and the emulator: far above any real
 #: scenario, low enough that a typo (1e300) is refused here, not as an OverflowError later.
@@ -131,6 +141,7 @@ class Expect:
     link_failures: tuple[float, float] | None = None
     stuck_legs: tuple[str, ...] | None = None
     adaptive_saving_min: float | None = None
+    demand_on_rig: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -146,6 +157,7 @@ class Scenario:
     frame_every: int = 4
     gaits: str = "default"
     start_c: float | None = None
+    hysteresis_frames: int | None = None
     camera: Camera = field(default_factory=Camera)
     faults: Mapping[str, Any] = field(default_factory=dict)
     expect: Expect = field(default_factory=Expect)
@@ -310,6 +322,11 @@ def _expect(r: _Reader, table: Any) -> Expect:
         if not -1.0 < saving < 1.0:
             raise r.fail("expect.adaptive_saving_min", f"must be a fraction in (-1, 1), got {saving}")
         kw["adaptive_saving_min"] = saving
+    if "demand_on_rig" in t:
+        kinds = t["demand_on_rig"]
+        if not isinstance(kinds, list) or not all(isinstance(k, str) and k in RIG_DEMANDS for k in kinds):
+            raise r.fail("expect.demand_on_rig", f"must be a list of {', '.join(RIG_DEMANDS)}, got {kinds!r}")
+        kw["demand_on_rig"] = tuple(sorted(set(kinds)))
     return Expect(**kw)
 
 
@@ -357,6 +374,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", path: Pa
         frame_every=r.integer(t.get("frame_every", 4), "frame_every", low=1, high=MAX_FRAME_EVERY),
         gaits=r.string(t.get("gaits", "default"), "gaits"),
         start_c=start_c,
+        hysteresis_frames=r.integer(t["hysteresis_frames"], "hysteresis_frames", low=1, high=MAX_FRAME_EVERY)
+        if "hysteresis_frames" in t else None,
         camera=camera,
         faults=_faults(r, t["faults"]) if "faults" in t else {},
         expect=expect,
