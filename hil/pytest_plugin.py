@@ -13,6 +13,11 @@ hil.runner_marks; without it the operator is prompted on the terminal,
 /dev/tty, where there is one). A scenario that needs the emulator is skipped
 with its reason; Ctrl-C stops the robot (it stands) and ends the session as
 interrupted, not as a failure.
+
+A run whose verdict is incomplete (a check the scenario demands could not
+run: no marks, no truth) fails its test, naming those checks, unless
+``--hil-allow-incomplete`` is given; then it is listed in the terminal
+summary. The test itself asserts on failures; the plugin owns completeness.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from typing import Any, Callable
 import pytest
 
 _RUNS_KEY = pytest.StashKey[list]()
+_INCOMPLETE_KEY = pytest.StashKey[list]()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -54,6 +60,12 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         help="with --hil-port: folder of boundary marks files <scenario>.txt (default: prompt the operator)",
     )
     group.addoption(
+        "--hil-allow-incomplete",
+        action="store_true",
+        help="do not fail a bench test whose run is incomplete (a demanded check could not run, e.g. no "
+             "marks); such runs are listed in the summary",
+    )
+    group.addoption(
         "--hil-runs",
         default=None,
         help="keep every bench run's folder here (default: pytest's tmp path; failures are reported)",
@@ -61,6 +73,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    config.stash[_INCOMPLETE_KEY] = []
     config.addinivalue_line(
         "markers",
         "realtime: wall-clock loop timing targets (p99 jitter); they need a host that gives the "
@@ -93,6 +106,7 @@ def hil_run(request: pytest.FixtureRequest, hil_port: str | None, tmp_path_facto
 
     On a port, a scenario that needs the emulator skips the test with its reason.
     """
+    from hil.assertions import INCOMPLETE
     from hil.runner import ScenarioSkipped, run_scenario
     from hil.scenario import Scenario, load_scenario
 
@@ -123,6 +137,12 @@ def hil_run(request: pytest.FixtureRequest, hil_port: str | None, tmp_path_facto
         request.node.stash[_RUNS_KEY].append(result)
         if result.interrupted:
             raise KeyboardInterrupt(f"{scenario.name} interrupted: the robot stopped and stands")
+        if result.verdict == INCOMPLETE:
+            missing = "; ".join(f"{c.name}: {c.detail}" for c in result.evaluation.missing)
+            if not config.getoption("--hil-allow-incomplete"):
+                pytest.fail(f"{scenario.name} is incomplete, not passed (--hil-allow-incomplete accepts it): "
+                            f"{missing}", pytrace=False)
+            config.stash[_INCOMPLETE_KEY].append(f"{request.node.nodeid}: {scenario.name}: {missing}")
         return result
 
     return run
@@ -138,9 +158,18 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Any:
             lines.append(f"{r.scenario.name}: capture {r.capture}")
             lines.append(f"{r.scenario.name}: gait diagram {r.diagram}")
             lines += [f"{r.scenario.name}: FAIL {c.name}: {c.detail}" for c in r.evaluation.failures]
+            lines += [f"{r.scenario.name}: NOT RUN {c.name}: {c.detail}" for c in r.evaluation.missing]
         report.sections.append(("amos-hil captures", "\n".join(lines)))
         terminal = item.config.pluginmanager.get_plugin("terminalreporter")
         if terminal is not None:
             for r in runs:
                 terminal.write_line(f"\namos-hil: {item.nodeid}: capture kept at {r.capture}")
     return report
+
+
+def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> None:
+    allowed = config.stash.get(_INCOMPLETE_KEY, [])
+    if allowed:
+        terminalreporter.section("amos-hil: incomplete runs accepted by --hil-allow-incomplete")
+        for line in allowed:
+            terminalreporter.write_line(line)

@@ -143,7 +143,8 @@ def _start_emulator(scenario: Scenario, run_dir: Path, model: Path | None, data:
         t = time.perf_counter()
         if model is not None and model.is_file():
             check_model(model, scenario)  # a model given is checked like on the rig; the bench's own is its own
-        model = ensure_model(model or default_model(images), images, scenario.camera.image_range)
+        model = ensure_model(model or default_model(images, scenario.camera.image_range), images,
+                             scenario.camera.image_range)
         phases["model_s"] = time.perf_counter() - t
     t = time.perf_counter()
     emulator = Emulator(scenario, run_dir, images, rt_priority=EMULATOR_RT_PRIORITY)

@@ -4,9 +4,11 @@ Camera images (``[camera] images = "auto"``): the terrain data folder —
 ``$AMOS_TERRAIN_DATA`` or ``--data``, default ../shared/data/terrain — where
 it exists, else textures generated once by ``amos-emulator textures`` into
 ``models/textures/``. A terrain model is trained when none exists, one per
-image source (``models/bench-terrain.npz`` for the real images,
-``models/bench-generated.npz`` for the textures): on the first 80 % of each
-class's name-sorted files, while the emulator shows the last 20 %.
+image source (``models/bench-terrain-<key>.npz`` for the real images,
+``models/bench-generated-<key>.npz`` for the textures): on the first 80 % of
+each class's name-sorted files, while the emulator shows the last 20 %. The
+key changes with the training code, its parameters and the training images
+(model_key), so a model made by other code or of other images is never used.
 """
 
 from __future__ import annotations
@@ -102,8 +104,8 @@ def generated_textures(dest: Path, per_class: int = TEXTURES_PER_CLASS) -> Path:
     return dest
 
 
-def default_model(images: Path) -> Path:
-    """The bench's model file for an image source (one model per source)."""
+def default_model(images: Path, image_range: str | None = None) -> Path:
+    """The bench's model file for an image source and the block it trains on (see model_key)."""
     images = Path(images).resolve()
     if images == (MODELS_DIR / "textures").resolve():
         name = "generated"
@@ -111,7 +113,29 @@ def default_model(images: Path) -> Path:
         name = "terrain"
     else:
         name = f"{images.name}-{hashlib.sha256(str(images).encode()).hexdigest()[:8]}"
-    return MODELS_DIR / f"bench-{name}.npz"
+    return MODELS_DIR / f"bench-{name}-{model_key(images, image_range)}.npz"
+
+
+def model_key(images: Path, image_range: str | None) -> str:
+    """12 hex digits of what the bench model is made of: the training code (every source file of
+    amos.vision), its parameters, and the training images (each one's class, name and size)."""
+    import amos.vision
+
+    digest = hashlib.sha256(repr((BENCH_MODEL, TRAIN_PER_CLASS, _train_end(image_range))).encode())
+    for source in sorted(Path(amos.vision.__file__).parent.rglob("*.py")):
+        digest.update(source.name.encode() + source.read_bytes())
+    end = _train_end(image_range) or 1.0  # no block shown apart: it trains on every image
+    if images.is_dir():
+        for cls in sorted(p for p in images.iterdir() if p.is_dir()):
+            files = _sorted_images(cls)
+            for f in files[: int(end * len(files))]:
+                digest.update(f"{cls.name}/{f.name}:{f.stat().st_size}".encode())
+    return digest.hexdigest()[:12]
+
+
+def _train_end(image_range: str | None) -> float:
+    """Where the training block of each class ends: the start of the block the emulator shows."""
+    return float(image_range.partition(":")[0]) if image_range else 0.0
 
 
 def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
@@ -146,7 +170,7 @@ def _train_bench_model(model: Path, images: Path, image_range: str | None) -> No
     from amos.vision import VisionError
     from amos.vision.training import train_classifier
 
-    start = float(image_range.partition(":")[0]) if image_range else 0.0
+    start = _train_end(image_range)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="amos-train-") as tmp:
         data = link_block(images, Path(tmp) / "data", 0.0, start) if start > 0 else images

@@ -32,7 +32,8 @@ def bench_model(request: pytest.FixtureRequest) -> Path | None:
     images = runner.image_source(scenario)
     if images is None:
         return None
-    return runner.ensure_model(runner.default_model(images), images, scenario.camera.image_range)
+    return runner.ensure_model(runner.default_model(images, scenario.camera.image_range), images,
+                               scenario.camera.image_range)
 
 
 @pytest.fixture(scope="session")

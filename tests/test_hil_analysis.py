@@ -248,3 +248,53 @@ def test_near_swing_rule_keeps_regular_short_steps() -> None:
     col[12:14] = False  # 2 steps off, 3 steps after a 4-step swing: the foot slipping as it lands
     lifts = lift_offs(np.repeat(col[:, None], 6, axis=1), 0.0, 0.8)[0]
     assert lifts.tolist() == [5, 30, 50]
+
+
+# The README's gait table, written down as numbers (R2 R1 R0 L2 L1 L0), not computed from the delays.
+README_PHASES = {
+    "tripod": (29.3, [0.00, 0.58, 0.16, 0.64, 0.22, 0.80]),
+    "tetrapod": (60.2, [0.00, 0.28, 0.57, 0.80, 0.08, 0.36]),
+    "wave": (75.3, [0.00, 0.23, 0.45, 0.64, 0.86, 0.09]),
+}
+README_ORDER = ("R2", "R1", "R0", "L2", "L1", "L0")
+
+
+def _by_readme_order(phases: list[float]) -> np.ndarray:
+    return _legs(dict(zip(README_ORDER, phases)))
+
+
+@pytest.mark.parametrize("gait", GAITS)
+def test_the_templates_are_the_documented_patterns(gait: str) -> None:
+    period, phases = README_PHASES[gait]
+    np.testing.assert_allclose(controller_phases(period), _by_readme_order(phases), atol=0.006)
+    swing = dict((g, s) for g, _, s in NOMINAL)[gait]
+    assert analyze(synthesize(_by_readme_order(phases), period, 12, swing)).gait == gait
+
+
+def test_the_textbook_wave_is_a_wave_one_leg_at_a_time() -> None:
+    # one leg at a time, back to front, right side then left, 1/6 cycle apart
+    textbook = _legs({"R2": 0 / 6, "R1": 1 / 6, "R0": 2 / 6, "L2": 3 / 6, "L1": 4 / 6, "L0": 5 / 6})
+    a = analyze(synthesize(textbook, 100, 12, 13))
+    assert a.gait == "wave"
+    assert a.min_feet_down == 5 and all(len(s) == 1 for s in a.swing_sets)
+
+
+def test_the_tetrapod_template_has_the_textbook_diagonal_pairs() -> None:
+    # textbook tetrapod: diagonal pairs {R2, L1}, {R1, L0}, {R0, L2} in turn, four feet always down
+    period, phases = README_PHASES["tetrapod"]
+    ph = dict(zip(README_ORDER, phases))
+    for a, b in (("R2", "L1"), ("R1", "L0")):
+        assert abs((ph[a] - ph[b] + 0.5) % 1.0 - 0.5) <= 0.1, (a, b)
+    # the third pair splits on AMOS II (R0 0.57, L2 0.80): the delays are fixed in steps
+    assert abs(ph["R0"] - ph["L2"]) > 0.2
+    a = analyze(synthesize(_by_readme_order(phases), period, 12, 10))
+    assert a.gait == "tetrapod" and a.min_feet_down == 4
+    assert {frozenset({"R2", "L1"}), frozenset({"R1", "L0"})} <= set(a.swing_sets)
+
+
+def test_the_textbook_tetrapod_is_nearer_the_amos_wave() -> None:
+    # Pinned, as analysis.py documents: three pairs a third apart is a pattern AMOS II's delays do
+    # not make, and the labeller finds it 0.097 cycle from the wave band, not a tetrapod.
+    textbook = _legs({"R2": 0, "L1": 0, "R1": 1 / 3, "L0": 1 / 3, "R0": 2 / 3, "L2": 2 / 3})
+    gait, distance = GaitRule().label(textbook)
+    assert gait == "wave" and distance == pytest.approx(0.097, abs=0.001)

@@ -15,7 +15,8 @@ FAULTS = ["fault-corrupt", "fault-drop", "fault-late", "fault-stuck", "fault-dis
 
 
 def _check(result) -> None:
-    assert result.passed, "; ".join(f"{c.name}: {c.detail}" for c in result.evaluation.failures)
+    # the plugin fails an incomplete run (a demanded check that could not run) before this
+    assert not result.evaluation.failures, "; ".join(f"{c.name}: {c.detail}" for c in result.evaluation.failures)
 
 
 @pytest.mark.usefixtures("bench_model")  # made once, not by two pytest-xdist workers at a time
@@ -76,3 +77,23 @@ def test_wrong_expectations_fail_with_the_reason(hil_run, hil_port) -> None:
     assert not result.passed
     failed = {c.name: c.detail for c in result.evaluation.failures}
     assert "exit" in failed and "expected ok, got link-lost" in failed["exit"]
+
+
+@pytest.mark.usefixtures("bench_model")
+def test_a_switch_made_late_by_the_hysteresis_fails_fig12a_transition_check(hil_port, hil_run) -> None:
+    if hil_port is not None:
+        pytest.skip("judged against the emulator's truth")
+    scenario = load_scenario(SCENARIOS / "fig12a.toml")
+    late = dataclasses.replace(scenario, name="fig12a-late", hysteresis_frames=8,  # the stack's default: 3
+                               expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
+    failed = {c.name: c.detail for c in hil_run(late).evaluation.failures}
+    assert "cycles after the body crossed (limit 3)" in failed.get("transition tetrapod→tripod at 2 m", ""), failed
+
+
+@pytest.mark.usefixtures("bench_model")
+def test_a_hysteresis_of_one_frame_fails_the_misclassification_switch_check(hil_port, hil_run) -> None:
+    if hil_port is not None:
+        pytest.skip("judged against the emulator's truth")
+    scenario = load_scenario(SCENARIOS / "misclassification.toml")
+    failed = {c.name: c.detail for c in hil_run(dataclasses.replace(scenario, hysteresis_frames=1)).evaluation.failures}
+    assert failed.get("switches", "").startswith("expected 0 gait switch(es), got "), failed

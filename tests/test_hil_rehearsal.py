@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from amos.exit_codes import EXIT_INCOMPLETE
 from hil.runner_model import default_model, ensure_model, image_source, terrain_data
 from hil.runner_capture import TruthTail
 from hil.runner_processes import CAMERA_SIZE, EMULATOR_START_S
@@ -85,24 +86,33 @@ def terrain_images() -> None:
         pytest.skip(f"needs the terrain images at {terrain_data()}")
 
 
-def rehearse(name: str, work: Path, late: int = 0) -> dict:
-    """Run a packaged scenario through `amos-hil run --port` against a hand-started emulator."""
-    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+def rehearse(name: str, work: Path, late: int = 0, path: Path | None = None,
+             marks: bool = True) -> subprocess.CompletedProcess:
+    """Run a packaged scenario (or the one at path) through `amos-hil run --port` against a
+    hand-started emulator, marks written by a TruthOperator (marks False: none, and no terminal)."""
+    path = path or SCENARIOS / f"{name}.toml"
+    scenario = load_scenario(path)
     images = image_source(scenario)
-    model = ensure_model(default_model(images), images, scenario.camera.image_range)
+    model = ensure_model(default_model(images, scenario.camera.image_range), images, scenario.camera.image_range)
     emulator = HandStartedEmulator(scenario, work / "robot", images)
-    marks = work / "marks.txt"
-    operator = TruthOperator(emulator.truth, scenario.boundaries_m(), marks, late)
-    operator.start()
+    marks_file = work / "marks.txt"
+    operator = TruthOperator(emulator.truth, scenario.boundaries_m(), marks_file, late)
+    if marks:
+        operator.start()
     try:
-        proc = subprocess.run(
-            [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "run", str(SCENARIOS / f"{name}.toml"), "--port", emulator.info["link"],
-             "--camera", emulator.info["snapshot"], "--model", str(model), "--marks", str(marks),
-             "--clock", "lockstep", "--no-operator", "--runs", str(work / "runs"), "--json"],
+        return subprocess.run(
+            [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "run", str(path),
+             "--port", emulator.info["link"], "--camera", emulator.info["snapshot"], "--model", str(model),
+             *(["--marks", str(marks_file), "--no-operator"] if marks else []),
+             "--clock", "lockstep", "--runs", str(work / "runs"), "--json"],
             capture_output=True, text=True, timeout=scenario.duration_s * 10 + 300, stdin=subprocess.DEVNULL)
     finally:
         operator.stop.set()
         emulator.stop()
+
+
+def rehearsal_json(name: str, work: Path, late: int = 0) -> dict:
+    proc = rehearse(name, work, late)
     assert proc.returncode in (0, 1), proc.stderr
     return json.loads(proc.stdout)
 
@@ -128,7 +138,7 @@ def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str,
     # fixed-gait walks (test_hil_bench's test_course walks them).
     emulator_path = hil_run(dataclasses.replace(
         scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None)), port=None)
-    rig = rehearse(name, tmp_path)
+    rig = rehearsal_json(name, tmp_path)
     assert rig["boundaries"] == "marks (file)"
     assert rig["passed"] == emulator_path.passed, rig["failures"]
     assert rig["passed"], rig["failures"]
@@ -165,9 +175,26 @@ def _harvest_agrees_with_the_truth(capture, truth: Path, out: Path, scenario: Sc
 @pytest.mark.timeout(900)
 @pytest.mark.usefixtures("terrain_images")
 def test_marks_one_segment_late_fail_naming_the_segment(tmp_path: Path) -> None:
-    rig = rehearse("fig12a", tmp_path, late=1)
+    rig = rehearsal_json("fig12a", tmp_path, late=1)
     assert not rig["passed"]
     assert any(f.startswith("segment 1 gravel") for f in rig["failures"]), rig["failures"]
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.usefixtures("terrain_images")
+def test_a_rig_run_without_marks_or_a_terminal_is_incomplete_naming_the_checks(tmp_path: Path) -> None:
+    # fig12b with camera and model, no --marks, stdin not a terminal (as under CI or cron); cut to
+    # 12 s of its 50: the verdict does not depend on how far the robot walks
+    text = (SCENARIOS / "fig12b.toml").read_text(encoding="utf-8")
+    short = tmp_path / "fig12b.toml"
+    short.write_text(text.replace("duration_s = ", "duration_s = 12.0\n# was: duration_s = ", 1), encoding="utf-8")
+    proc = rehearse("fig12b", tmp_path, path=short, marks=False)
+    assert proc.returncode == EXIT_INCOMPLETE, proc.stderr
+    rig = json.loads(proc.stdout)
+    assert rig["verdict"] == "incomplete" and not rig["passed"] and rig["boundaries"] == "none"
+    assert "amos-hil: fig12b incomplete: segment 0 gravel gait: not run: no boundaries" in proc.stderr
+    assert "amos-hil: fig12b incomplete: transition into tripod at 1.5 m: not run" in proc.stderr
+    assert {c["name"] for c in rig["checks"] if c["status"] == "held"} == {"exit"}
 
 
 OPERATOR_SCENARIO = """

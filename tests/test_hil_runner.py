@@ -56,10 +56,37 @@ def test_auto_images_use_the_terrain_folder_where_it_exists(monkeypatch, tmp_pat
 
 
 def test_one_model_per_image_source(tmp_path: Path) -> None:
-    assert runner.default_model(runner.SHARED_TERRAIN).name == "bench-terrain.npz"
-    assert runner.default_model(runner.MODELS_DIR / "textures").name == "bench-generated.npz"
+    assert runner.default_model(runner.SHARED_TERRAIN).name.startswith("bench-terrain-")
+    assert runner.default_model(runner.MODELS_DIR / "textures").name.startswith("bench-generated-")
     a, b = runner.default_model(tmp_path / "a" / "imgs"), runner.default_model(tmp_path / "b" / "imgs")
     assert a != b and a.name.startswith("bench-imgs-")
+
+
+def test_the_model_key_follows_code_parameters_and_training_images(tmp_path: Path, monkeypatch) -> None:
+    import amos.vision
+    from hil import runner_model
+
+    images = tmp_path / "imgs"
+    for cls in ("floor", "sand"):
+        (images / cls).mkdir(parents=True)
+        for k in range(10):
+            (images / cls / f"{k:02d}.jpg").write_bytes(b"x" * (k + 1))
+    key = runner_model.model_key(images, "0.8:1.0")
+    assert runner_model.model_key(images, "0.8:1.0") == key  # the same inputs, the same key
+    (images / "floor" / "09.jpg").write_bytes(b"changed")  # in the block the emulator shows: not trained on
+    assert runner_model.model_key(images, "0.8:1.0") == key
+    (images / "floor" / "00.jpg").write_bytes(b"changed")  # a training image
+    changed_image = runner_model.model_key(images, "0.8:1.0")
+    assert changed_image != key
+    assert runner_model.model_key(images, "0.5:1.0") != changed_image  # another training block
+    monkeypatch.setattr(runner_model, "BENCH_MODEL", {**runner_model.BENCH_MODEL, "max_side": 320})
+    assert runner_model.model_key(images, "0.8:1.0") != changed_image  # other parameters
+    monkeypatch.undo()
+    code = tmp_path / "vision"
+    code.mkdir()
+    (code / "__init__.py").write_text("# other training code\n")
+    monkeypatch.setattr(amos.vision, "__file__", str(code / "__init__.py"))
+    assert runner_model.model_key(images, "0.8:1.0") != changed_image  # other code
 
 
 def test_emulator_command_per_mode(tmp_path: Path) -> None:
