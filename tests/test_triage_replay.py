@@ -7,13 +7,15 @@ from pathlib import Path
 
 import pytest
 
+from amos.exit_codes import EXIT_INCOMPLETE
 from hil.cli import main as hil_main
 from hil.replay import replay
 from hil.runner import run_scenario
 from hil.triage import triage
 
 FLOOR_SHORT = (Path(__file__).resolve().parents[1] / "fixtures" / "scenarios" / "floor-short.toml").read_text(encoding="utf-8")
-SCENARIO = FLOOR_SHORT.replace('"floor-short"', '"replay-short"') + """gait = "tripod"
+# 8 s: long enough for two settled tripod cycles after the start, so the live run passes
+SCENARIO = FLOOR_SHORT.replace('"floor-short"', '"replay-short"').replace("duration_s = 4.0", "duration_s = 8.0") + """gait = "tripod"
 
 [expect]
 exit = "ok"
@@ -39,7 +41,7 @@ def test_replay_gives_the_live_verdict(live, capsys):
     result, _ = live
     replayed, info = replay(result.capture)
     assert info["lost"] == {"complete": True, "lost_bytes": 0, "lost_messages": 0}
-    assert info["recorded"] == {"passed": result.passed, "differs": []}
+    assert info["recorded"] == {"passed": result.passed, "verdict": result.verdict, "differs": []}
     live_d, replay_d = result.to_dict(), replayed.to_dict()
     assert replayed.passed == result.passed
     assert _checks(replay_d) == _checks(live_d) and len(live_d["checks"]) >= 2
@@ -87,3 +89,41 @@ def test_triage_of_a_bench_capture_shows_its_verdict(live, tmp_path):
     assert [g["terrain"] for g in s["segments"]] == ["floor"]
     assert s["topics"]["/emulator/truth"] >= result.summary["steps"]
     assert (tmp_path / "r" / "gait.png").is_file() and (tmp_path / "r" / "timeline.png").is_file()
+
+
+def _without_topics(src: Path, dst: Path, prefix: str) -> None:
+    """A copy of an MCAP capture without the topics starting with prefix (metadata kept)."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        reader = make_reader(f)
+        writer = Writer(out)
+        writer.start()
+        for meta in reader.iter_metadata():
+            writer.add_metadata(meta.name, meta.metadata)
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages():
+            if channel.topic.startswith(prefix):
+                continue
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.finish()
+
+
+def test_a_capture_stripped_of_its_truth_replays_incomplete_naming_the_checks(live, tmp_path, capsys):
+    result, _ = live
+    assert result.verdict == "passed"
+    stripped = tmp_path / "capture.mcap"
+    _without_topics(result.capture, stripped, "/emulator/")
+    code = hil_main(["replay", str(stripped)])
+    out, err = capsys.readouterr()
+    assert code == EXIT_INCOMPLETE
+    assert "replay-short: INCOMPLETE" in out and "boundaries from none" in out
+    assert "MISS segment 0 floor gait: not run: no boundaries" in out
+    assert "amos-hil: replay-short incomplete: segment 0 floor gait: not run: no boundaries" in err
