@@ -426,9 +426,9 @@ def check_switches(ctx: _Context) -> Check:
     got = len(ctx.switches)
     if stated is not None:
         return Check("switches", got == stated, f"expected {stated} gait switch(es), got {got}")
-    if ctx.seg_start is None:
+    if ctx.seg_start is None and len(ctx.scenario.segments) > 1:  # which segments were reached is unknown
         return Check("switches", None, NO_BOUNDARIES)
-    reached = [e for e in ctx.expected if ctx.seg_start[e.segment] is not None]
+    reached = [e for e in ctx.expected if ctx.seg_start is None or ctx.seg_start[e.segment] is not None]
     extra = "; ".join(f"{s.from_gait}→{s.to_gait} at {_where(ctx, s.step)}" for s in ctx.extra)
     return Check("switches", not ctx.extra and len(ctx.matched) >= len(reached),
                  f"expected {len(reached)} gait switch(es) (one per change of the course's gait), "

@@ -69,3 +69,64 @@ def test_the_plugin_registers_the_realtime_marker(pytester: pytest.Pytester) -> 
     pytester.makepyfile("import pytest\n\n@pytest.mark.realtime\ndef test_t():\n    pass\n")
     pytester.runpytest("--strict-markers").assert_outcomes(passed=1)
     assert "realtime:" in pytester.runpytest("--markers").stdout.str()
+
+
+# A rig run (a port, here a hand-started emulator) without marks: its segment checks cannot run.
+INCOMPLETE_BENCH_TEST = """
+from pathlib import Path
+
+SCENARIO = '''
+name = "plugin-incomplete"
+duration_s = 3.0
+[camera]
+images = "none"
+[[segment]]
+terrain = "floor"
+length_m = 5.0
+gait = "tripod"
+'''
+
+def test_bench(hil_run, tmp_path):
+    path = tmp_path / "plugin-incomplete.toml"
+    path.write_text(SCENARIO)
+    result = hil_run(path, operator=None)
+    assert not result.evaluation.failures
+"""
+
+
+@pytest.fixture
+def hand_started_link(tmp_path: Path):
+    """A lockstep emulator started by hand, as the robot: its link path."""
+    import subprocess
+    import sys
+
+    course = tmp_path / "course.toml"
+    course.write_text('[[segment]]\nterrain = "floor"\nlength_m = 5.0\n', encoding="utf-8")
+    link = tmp_path / "tty"
+    proc = subprocess.Popen([sys.executable, "-m", "emulator", "--link", str(link), "--mode", "lockstep",
+                             "--no-wire-time", "--course", str(course)],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        while (line := proc.stdout.readline()) and not line.startswith("ready"):
+            pass
+        assert line.startswith("ready"), "the emulator did not start"
+        yield str(link)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+@pytest.mark.timeout(300)
+def test_an_incomplete_run_fails_its_test_unless_allowed(pytester: pytest.Pytester, hand_started_link: str) -> None:
+    pytester.makepyfile(INCOMPLETE_BENCH_TEST)
+    base = ("--hil-port", hand_started_link, "--hil-clock", "lockstep", "-p", "no:cacheprovider")
+    result = pytester.runpytest_subprocess(*base)
+    result.assert_outcomes(failed=1)
+    out = result.stdout.str()
+    assert "plugin-incomplete is incomplete, not passed (--hil-allow-incomplete accepts it)" in out
+    assert "segment 0 floor gait: not run: no boundaries" in out
+    allowed = pytester.runpytest_subprocess(*base, "--hil-allow-incomplete")
+    allowed.assert_outcomes(passed=1)
+    out = allowed.stdout.str()
+    assert "incomplete runs accepted by --hil-allow-incomplete" in out
+    assert "::test_bench: plugin-incomplete: segment 0 floor gait: not run" in out
