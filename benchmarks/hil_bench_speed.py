@@ -22,7 +22,6 @@ Usage: .venv/bin/python benchmarks/hil_bench_speed.py [--repeats 3] [--lockstep 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import statistics
@@ -44,7 +43,6 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "hil" / "scenarios"
 def lockstep_run(name: str, runs: Path, model: Path | None) -> dict:
     """One adaptive run of a shipped scenario, in this process: what the table shows."""
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
-    scenario = dataclasses.replace(scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
     r = runner.run_scenario(scenario, runs_dir=runs, model=model)
     cls = [m.message["latency_ms"] for m in read_capture(r.capture).topic("/vision/classification")]
     return {"scenario": name, "sim_s": r.scenario.duration_s, "steps": r.summary["steps"], "wall_s": r.wall_s,

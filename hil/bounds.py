@@ -88,7 +88,7 @@ class Calibration:
 def walk(scenario: Scenario, terrain: str, gait: str, seed: int, work: Path,
          seconds: float = WALK_S) -> tuple[float, list[float]]:
     """(energy per metre, that of every WINDOW_CYCLES-cycle window) of one walk of `gait` on a uniform `terrain`."""
-    from hil.compare import _observation, fixed_scenario
+    from hil.compare import fixed_scenario
     from hil.runner import run_scenario
 
     uniform = dataclasses.replace(scenario, name=f"bounds-{terrain}-{gait}-{seed}", seed=seed, duration_s=seconds,
@@ -99,7 +99,7 @@ def walk(scenario: Scenario, terrain: str, gait: str, seed: int, work: Path,
     e = result.evaluation.segments[0].energy_J_per_m
     if e is None:
         raise BoundsError(f"{gait} on {terrain} (seed {seed}): the {seconds:g} s walk is too short to measure")
-    obs = _observation(result)
+    obs = result.observation
     x = np.concatenate([[0.0], obs.x_m])
     starts = [c.start for c in result.evaluation.analysis.cycles if c.start >= energy.steady_from(0)]
     windows = [energy.measure(obs.current_A, x, starts[i:i + WINDOW_CYCLES + 1], starts[i], starts[i + WINDOW_CYCLES])

@@ -38,6 +38,7 @@ import numpy as np
 from emulator.energy import span_energy
 from emulator.progress import progress
 from hil.errors import HilError
+from hil.runner import run_scenario
 from hil.scenario import Camera, Scenario, load_scenario
 
 log = logging.getLogger(__name__)
@@ -163,8 +164,7 @@ def fixed_scenario(scenario: Scenario, gait: str, work: Path) -> Scenario:
                                    "gaits": dict(base.gaits)}), encoding="utf-8")
     return dataclasses.replace(
         scenario, name=f"{scenario.name}-{gait}", gaits=str(path.resolve()), camera=Camera("none"), start_c=None,
-        duration_s=scenario.duration_s * FIXED_DURATION_FACTOR,
-        expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
+        duration_s=scenario.duration_s * FIXED_DURATION_FACTOR)
 
 
 def _reach(obs: Any) -> float:
@@ -173,22 +173,13 @@ def _reach(obs: Any) -> float:
     return float(np.max(obs.x_m))
 
 
-def _observation(result: Any) -> Any:
-    from amos.capture import read_capture
-
-    from hil.runner_capture import observation_from, read_truth
-
-    return observation_from(read_capture(result.capture), read_truth(result.run_dir / "truth.jsonl"), result.summary)
-
-
 def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path | None,
           reach_m: float | None = None) -> Any:
-    """One walk's observation; with reach_m it stops once the body is that far (or at its duration)."""
-    from hil.runner import run_scenario
-
+    """One walk's observation; with reach_m it stops once the body is that far (or at its duration).
+    A plain walk: no amendments, so nothing walks again."""
     stop_at = None if reach_m is None else reach_m + REACH_MARGIN_M
     result = run_scenario(run, runs_dir=work, model=model, data=data, stop_at_m=stop_at)
-    obs = _observation(result)
+    obs = result.observation
     stopped_there = reach_m is not None and result.evaluation.outcome == "interrupted" and _reach(obs) >= reach_m
     if result.evaluation.outcome != "ok" and not stopped_there:  # a safety stop, or Ctrl-C before the reach
         raise CompareError(f"the {table} run stopped early ({result.evaluation.outcome}: "
@@ -201,14 +192,13 @@ def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | No
     """Walk the adaptive stack (unless its observation is given) and each fixed gait; measure the stretch."""
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    plain = dataclasses.replace(scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
     work = Path(runs_dir) / f"{scenario.name}-compare-{time.strftime('%Y%m%d-%H%M%S')}"
     work.mkdir(parents=True, exist_ok=True)
     tables = ([] if adaptive_obs is not None else ["adaptive"]) + list(FIXED_GAITS)
     observed = {"adaptive": adaptive_obs} if adaptive_obs is not None else {}
     x_end = _reach(adaptive_obs) if adaptive_obs is not None else 0.0
     for table in progress(tables, f"compare {scenario.name}"):
-        run = plain if table == "adaptive" else fixed_scenario(scenario, table, work)
+        run = scenario if table == "adaptive" else fixed_scenario(scenario, table, work)
         observed[table] = _walk(run, table, work, model, data, None if table == "adaptive" else x_end)
         reach = _reach(observed[table])
         if table != "adaptive" and reach < x_end:  # slower than FIXED_DURATION_FACTOR allowed for: once more, longer
@@ -279,7 +269,7 @@ def format_table(comparison: Comparison) -> str:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from hil.runner import DATA_ENV, DEFAULT_RUNS
+    from hil.paths import DATA_ENV, DEFAULT_RUNS
 
     p = subparsers.add_parser("compare", help="energy per metre: the adaptive stack against each fixed gait")
     p.add_argument("scenario", type=Path, metavar="SCENARIO", help="scenario TOML (hil/scenarios/*.toml)")

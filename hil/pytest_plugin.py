@@ -1,7 +1,7 @@
 """pytest plugin: `--hil-port PORT` runs the bench tests on a real robot.
 
 Without the option the bench tests spawn the emulator on a pty. The
-``hil_run`` fixture runs a scenario (``hil.runner.run_scenario``) against
+``hil_run`` fixture runs a scenario (``hil.session.run_checked``) against
 whichever it is and remembers the run; when the test fails, its capture is
 kept and its path printed in the report (``pytest_runtest_makereport``).
 Passing runs under pytest's temporary folder are removed with it.
@@ -107,7 +107,8 @@ def hil_run(request: pytest.FixtureRequest, hil_port: str | None, tmp_path_facto
     On a port, a scenario that needs the emulator skips the test with its reason.
     """
     from hil.assertions import INCOMPLETE
-    from hil.runner import ScenarioSkipped, run_scenario
+    from hil.runner import ScenarioSkipped
+    from hil.session import run_checked
     from hil.scenario import Scenario, load_scenario
 
     config = request.config
@@ -131,7 +132,7 @@ def hil_run(request: pytest.FixtureRequest, hil_port: str | None, tmp_path_facto
             else:
                 kwargs.setdefault("operator", _operator(config))
         try:
-            result = run_scenario(scenario, **kwargs)
+            result = run_checked(scenario, **kwargs)
         except ScenarioSkipped as exc:
             pytest.skip(str(exc))
         request.node.stash[_RUNS_KEY].append(result)

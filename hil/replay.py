@@ -165,7 +165,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from hil.runner import format_table, verdict_exit
+    from hil.runner_report import format_table, verdict_exit
 
     result, info = replay(args.capture, args.scenario, args.diagram)
     lost, losses, recorded = info["lost"], info["losses"], info["recorded"]

@@ -48,25 +48,21 @@ the observation), hil.runner_report (result, table, diagram).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import logging
 import re
 import resource
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from amos.exit_codes import EXIT_ERROR, EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, EXIT_SKIPPED
-from hil.assertions import Evaluation, evaluate, outcome_of
+from hil.assertions import Evaluation, Observation, evaluate, outcome_of
 from hil.errors import HilError
 from hil.runner_capture import BodyReached, check_truth_covers, merge_capture, observation_from, read_truth
 from hil.runner_logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
 from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
-from hil.paths import DATA_ENV, DEFAULT_RUNS
+from hil.paths import DEFAULT_RUNS
 from hil.runner_model import check_model, default_model, ensure_model, image_source
 from hil.runner_processes import (
     EMULATOR_RT_PRIORITY,
@@ -75,7 +71,7 @@ from hil.runner_processes import (
     RunnerError,
     run_stack_process,
 )
-from hil.runner_report import BenchResult, boundary_source, checks_record, draw_diagram, format_table
+from hil.runner_report import BenchResult, boundary_source, checks_record, draw_diagram
 from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
@@ -237,13 +233,17 @@ def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Pat
     return summary, read_truth(emulator.truth)
 
 
-def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
-               rig: Rig | None, phases: dict[str, float], inputs: tuple[Path | None, Path | None] = (None, None),
-               bench_logs: Sequence[tuple[int, Any]] = ()) -> tuple[Evaluation, Path, Path, str]:
-    """Evaluate the run; (evaluation, merged capture, gait diagram, where the boundaries came from).
+#: A check added to a walk's evaluation by whoever runs the walk (a session: hil.session), given
+#: (evaluation, scenario, observation, run folder); applied before the capture is written. A walk
+#: never walks again: checks that need more walks (the adaptive saving) come in as amendments.
+Amendment = Callable[[Evaluation, Scenario, Observation, Path], Evaluation]
 
-    inputs: the run's (model, data), for the fixed-gait walks of ``adaptive_saving_min``;
-    bench_logs: the bench's log records (``BenchLogs.entries``) for /log.
+
+def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
+               rig: Rig | None, phases: dict[str, float], amendments: Sequence[Amendment] = (),
+               bench_logs: Sequence[tuple[int, Any]] = ()) -> tuple[Evaluation, Observation, Path, Path, str]:
+    """Evaluate the run; (evaluation, observation, merged capture, gait diagram, where the boundaries
+    came from). bench_logs: the bench's log records (``BenchLogs.entries``) for /log.
     """
     from amos.capture import read_capture
 
@@ -262,12 +262,8 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
         obs = dataclasses.replace(obs, marks=steps)
         records = mark_records(scenario, marks, steps)
     evaluation = evaluate(scenario, obs)
-    if scenario.expect.adaptive_saving_min is not None:  # walks the fixed gaits too (hil.compare)
-        from hil.compare import with_saving_check
-
-        model, data = inputs
-        evaluation = with_saving_check(evaluation, scenario, obs, port=None if rig is None else rig.port,
-                                       runs_dir=run_dir, model=model, data=data)
+    for amend in amendments:
+        evaluation = amend(evaluation, scenario, obs, run_dir)
     capture = merge_capture(stack_capture, run_dir / "capture.mcap", truth, checks_record(evaluation),
                             {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower(),
                              "hil_verdict": evaluation.verdict,
@@ -279,7 +275,7 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
     source = boundary_source(bool(truth), marks is not None, rig is not None and rig.marks is not None)
-    return evaluation, capture, diagram, source
+    return evaluation, obs, capture, diagram, source
 
 
 def run_scenario(
@@ -295,6 +291,7 @@ def run_scenario(
     operator: Operator | None = None,
     live: str | None = None,
     stop_at_m: float | None = None,
+    amendments: Sequence[Amendment] = (),
 ) -> BenchResult:
     """Run one scenario end to end (see the module docstring) and evaluate it.
 
@@ -304,7 +301,8 @@ def run_scenario(
     topics to Foxglove there while it runs (``amos run --live``). stop_at_m
     (emulator only): stop the stack, as Ctrl-C does, once the body has walked
     that far (the run then reads as interrupted; `amos-hil compare` walks a
-    fixed gait only as far as the adaptive run went).
+    fixed gait only as far as the adaptive run went). amendments: checks added to the evaluation
+    before the capture is written (see Amendment).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -330,77 +328,7 @@ def run_scenario(
             summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases, stop_at_m)
         else:
             summary, truth = _rig_run(scenario, rig, args, phases), []
-        evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,
-                                                          (model, data), logs.entries)
+        evaluation, obs, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,
+                                                               amendments, logs.entries)
     return BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
-                       {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", type=Path, nargs="+", metavar="SCENARIO",
-                   help="scenario TOML (hil/scenarios/*.toml); several run one by one, or --jobs at once")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="with several scenarios: run N at once on the emulator, each with its own emulator "
-                        "and stack (default 1)")
-    p.add_argument("--port", help="the robot's serial port (or a hand-started emulator's link); "
-                                  "default: start the emulator")
-    p.add_argument("--camera", help="with --port: the robot's camera source for the stack (needs --model)")
-    p.add_argument("--model", type=Path,
-                   help="terrain model; with --port required with --camera; without: default "
-                        "models/bench-<image source>.npz, trained if missing")
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                   help="with --port: the stack's clock (lockstep: against an emulator started with "
-                        "--mode lockstep; marks are then simulated seconds); default realtime")
-    p.add_argument("--marks", type=Path, metavar="FILE",
-                   help="with --port: boundary crossing times, one per line in seconds from the run's start")
-    p.add_argument("--operator", action=argparse.BooleanOptionalAction, default=None,
-                   help="with --port: prompt the operator (place the robot; Enter at each boundary without "
-                        "--marks); default: when stdin is a terminal")
-    p.add_argument("--data", type=Path,
-                   help=f"terrain image folder <class>/<image> (default ${DATA_ENV}, else ../shared/data/terrain; "
-                        "missing: generated textures)")
-    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="folder for run captures (default runs/)")
-    p.add_argument("--live", metavar="[HOST:]PORT",
-                   help="serve the stack's topics to Foxglove over WebSocket while it runs (host default "
-                        "127.0.0.1; 0.0.0.0:PORT serves other machines)")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    if args.jobs < 1:
-        raise RunnerError(f"--jobs must be at least 1, got {args.jobs}")
-    if len(args.scenario) > 1:
-        from hil.runner_batch import run_batch
-
-        return run_batch(args)
-    interactive = args.operator if args.operator is not None else sys.stdin.isatty()
-    operator = Operator(sys.stdin, sys.stderr) if args.port is not None and interactive else None
-    try:
-        result = run_scenario(args.scenario[0], port=args.port, runs_dir=args.runs, model=args.model,
-                              camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
-                              operator=operator, live=args.live)
-    except ScenarioSkipped as exc:
-        if args.json:
-            print(json.dumps({"scenario": exc.scenario, "skipped": exc.reason}, indent=2))
-        print(f"amos-hil: {exc}", file=sys.stderr)
-        return EXIT_SKIPPED
-    print(json.dumps(result.to_dict(), indent=2) if args.json else format_table(result))
-    if result.interrupted:
-        print(f"amos-hil: {result.scenario.name} interrupted: the robot stopped and stands", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return verdict_exit(result)
-
-
-def verdict_exit(result: BenchResult) -> int:
-    """Name on stderr what failed or could not run; the verdict's exit code (see amos.exit_codes)."""
-    name = result.scenario.name
-    for c in result.evaluation.failures:
-        print(f"amos-hil: {name} failed: {c.name}: {c.detail}", file=sys.stderr)
-    if result.evaluation.failures:
-        return EXIT_ERROR
-    for c in result.evaluation.missing:
-        print(f"amos-hil: {name} incomplete: {c.name}: {c.detail}", file=sys.stderr)
-    return EXIT_INCOMPLETE if result.evaluation.missing else EXIT_OK
+                       {k: round(v, 3) for k, v in phases.items()}, boundaries=source, observation=obs)

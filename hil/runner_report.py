@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from amos.exit_codes import EXIT_ERROR, EXIT_INCOMPLETE, EXIT_OK
 
 from hil.assertions import INTERRUPTED, Evaluation
 from hil.scenario import Scenario
@@ -26,6 +29,8 @@ class BenchResult:
     phases: dict[str, float] = field(default_factory=dict)
     #: Where the segment boundaries came from (see boundary_source).
     boundaries: str = "none"
+    #: What the checks read (hil.assertions.Observation); None where the result was rebuilt from a file.
+    observation: Any = None
 
     @property
     def passed(self) -> bool:
@@ -131,3 +136,15 @@ def draw_diagram(scenario: Scenario, evaluation: Evaluation, path: Path) -> Path
     events = [(t.at_s, f"→{t.to_gait}") for t in evaluation.transitions]
     return plot_gait_diagram(evaluation.analysis.contact, path, title=f"{scenario.name}: {scenario.description}",
                              segments=segments, cycles=evaluation.analysis.cycles, events=events)
+
+
+def verdict_exit(result: BenchResult) -> int:
+    """Name on stderr what failed or could not run; the verdict's exit code (see amos.exit_codes)."""
+    name = result.scenario.name
+    for c in result.evaluation.failures:
+        print(f"amos-hil: {name} failed: {c.name}: {c.detail}", file=sys.stderr)
+    if result.evaluation.failures:
+        return EXIT_ERROR
+    for c in result.evaluation.missing:
+        print(f"amos-hil: {name} incomplete: {c.name}: {c.detail}", file=sys.stderr)
+    return EXIT_INCOMPLETE if result.evaluation.missing else EXIT_OK

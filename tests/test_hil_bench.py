@@ -84,9 +84,8 @@ def test_a_switch_made_late_by_the_hysteresis_fails_fig12a_transition_check(hil_
     if hil_port is not None:
         pytest.skip("judged against the emulator's truth")
     scenario = load_scenario(SCENARIOS / "fig12a.toml")
-    late = dataclasses.replace(scenario, name="fig12a-late", hysteresis_frames=8,  # the stack's default: 3
-                               expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None))
-    failed = {c.name: c.detail for c in hil_run(late).evaluation.failures}
+    late = dataclasses.replace(scenario, name="fig12a-late", hysteresis_frames=8)  # the stack's default: 3
+    failed = {c.name: c.detail for c in hil_run(late, amendments=()).evaluation.failures}
     assert "cycles after the body crossed (limit 3)" in failed.get("transition tetrapod→tripod at 2 m", ""), failed
 
 

@@ -60,7 +60,7 @@ def test_fixed_runs_map_every_group_to_one_gait(tmp_path: Path) -> None:
     assert set(table.groups) == set(base.groups) and set(table.groups.values()) == {base.gaits["tetrapod"]}
     assert fixed.camera.images == "none" and fixed.seed == scenario.seed and fixed.segments == scenario.segments
     assert fixed.duration_s == scenario.duration_s * FIXED_DURATION_FACTOR
-    assert fixed.expect.adaptive_saving_min is None  # no recursion
+    assert fixed.expect == scenario.expect  # a plain walk never walks again: nothing to strip
 
 
 def _run(table: str, joules: float) -> RunEnergy:
@@ -116,16 +116,22 @@ def test_the_figures_and_the_mixed_course_demand_a_saving() -> None:
 
 @pytest.mark.hil
 def test_a_walk_stopped_at_a_reach_is_the_longer_walk_up_to_there(tmp_path: Path) -> None:
-    """How compare ends a fixed walk early: stopped once past the reach, every step before is the same."""
+    """How compare ends a fixed walk early: stopped once past the reach, every step before is the same.
+    A plain walk of a scenario demanding a saving does not walk again (only a session adds it)."""
     from amos.capture import read_run
     from hil.runner import run_scenario
+    from hil.session import amendments_for
 
     scenario = parse_scenario({"name": "reach", "duration_s": 12.0, "mode": "lockstep", "camera": {"images": "none"},
-                               "segment": [{"terrain": "floor", "length_m": 10.0}]})
+                               "segment": [{"terrain": "floor", "length_m": 10.0}],
+                               "expect": {"adaptive_saving_min": 0.05}})
     full = run_scenario(scenario, runs_dir=tmp_path / "full")
     short = run_scenario(scenario, runs_dir=tmp_path / "short", stop_at_m=0.4)
+    assert len(amendments_for(scenario)) == 1
+    assert "adaptive saving" not in {c.name for c in (*full.evaluation.checks, *short.evaluation.checks)}
     assert (full.evaluation.outcome, short.evaluation.outcome) == ("ok", "interrupted")
     a, b = read_run(full.capture), read_run(short.capture)
+    np.testing.assert_array_equal(full.observation.x_m, a.x_m)  # the walk returns what its capture holds
     assert b.x_m.max() >= 0.4 and b.steps < a.steps * 0.8, (b.x_m.max(), b.steps, a.steps)
     n = b.steps
     for field in ("x_m", "current_A", "foot", "measured"):

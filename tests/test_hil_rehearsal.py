@@ -10,7 +10,6 @@ segment late must fail, naming the segment.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import subprocess
 import sys
@@ -134,10 +133,9 @@ def _span_energy(result, i: int) -> float:
 @pytest.mark.usefixtures("terrain_images")
 def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
-    # On a port the saving check is "not checked", so the emulator path is compared without its
+    # On a port the saving check is not applicable, so the emulator path is compared without its
     # fixed-gait walks (test_hil_bench's test_course walks them).
-    emulator_path = hil_run(dataclasses.replace(
-        scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None)), port=None)
+    emulator_path = hil_run(scenario, port=None, amendments=())
     rig = rehearsal_json(name, tmp_path)
     assert rig["boundaries"] == "marks (file)"
     assert rig["passed"] == emulator_path.passed, rig["failures"]

@@ -1,0 +1,106 @@
+"""`amos-hil run SCENARIO...`: walk scenarios on the emulator or a real robot, check and report each.
+
+One scenario is one walk (hil.runner.run_scenario: the emulator, or the port
+with ``--port``, the unchanged stack, the checks, the capture under
+``runs/<scenario>-<time>/``); several run one after another, or ``--jobs N``
+at once on the emulator (hil.runner_batch). A check one walk cannot make
+alone is added here: ``[expect] adaptive_saving_min`` walks the course again
+with each fixed gait (hil.compare) and its result joins the run's checks
+before the capture is written. The verdict is the exit code: 0 passed,
+1 failed, 5 skipped, 6 incomplete, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
+from hil.compare import with_saving_check
+from hil.paths import DATA_ENV, DEFAULT_RUNS
+from hil.runner import Amendment, RunnerError, ScenarioSkipped, run_scenario
+from hil.runner_marks import Operator
+from hil.runner_report import BenchResult, format_table, verdict_exit
+from hil.scenario import Scenario, load_scenario
+
+
+def amendments_for(scenario: Scenario, *, port: str | None = None, model: Path | None = None,
+                   data: Path | None = None) -> tuple[Amendment, ...]:
+    """The checks a walk of this scenario needs beyond its own: the adaptive saving, if demanded."""
+    if scenario.expect.adaptive_saving_min is None:
+        return ()
+
+    def saving(evaluation: Any, sc: Scenario, obs: Any, run_dir: Path) -> Any:
+        return with_saving_check(evaluation, sc, obs, port=port, runs_dir=run_dir, model=model, data=data)
+
+    return (saving,)
+
+
+def run_checked(scenario: Scenario | str | Path, **kwargs: Any) -> BenchResult:
+    """run_scenario with the scenario's amendments (see amendments_for), unless ``amendments`` is given."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    kwargs.setdefault("amendments", amendments_for(scenario, port=kwargs.get("port"), model=kwargs.get("model"),
+                                                   data=kwargs.get("data")))
+    return run_scenario(scenario, **kwargs)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", type=Path, nargs="+", metavar="SCENARIO",
+                   help="scenario TOML (hil/scenarios/*.toml); several run one by one, or --jobs at once")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="with several scenarios: run N at once on the emulator, each with its own emulator "
+                        "and stack (default 1)")
+    p.add_argument("--port", help="the robot's serial port (or a hand-started emulator's link); "
+                                  "default: start the emulator")
+    p.add_argument("--camera", help="with --port: the robot's camera source for the stack (needs --model)")
+    p.add_argument("--model", type=Path,
+                   help="terrain model; with --port required with --camera; without: default "
+                        "models/bench-<image source>.npz, trained if missing")
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                   help="with --port: the stack's clock (lockstep: against an emulator started with "
+                        "--mode lockstep; marks are then simulated seconds); default realtime")
+    p.add_argument("--marks", type=Path, metavar="FILE",
+                   help="with --port: boundary crossing times, one per line in seconds from the run's start")
+    p.add_argument("--operator", action=argparse.BooleanOptionalAction, default=None,
+                   help="with --port: prompt the operator (place the robot; Enter at each boundary without "
+                        "--marks); default: when stdin is a terminal")
+    p.add_argument("--data", type=Path,
+                   help=f"terrain image folder <class>/<image> (default ${DATA_ENV}, else ../shared/data/terrain; "
+                        "missing: generated textures)")
+    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="folder for run captures (default runs/)")
+    p.add_argument("--live", metavar="[HOST:]PORT",
+                   help="serve the stack's topics to Foxglove over WebSocket while it runs (host default "
+                        "127.0.0.1; 0.0.0.0:PORT serves other machines)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.jobs < 1:
+        raise RunnerError(f"--jobs must be at least 1, got {args.jobs}")
+    if len(args.scenario) > 1:
+        from hil.runner_batch import run_batch
+
+        return run_batch(args)
+    interactive = args.operator if args.operator is not None else sys.stdin.isatty()
+    operator = Operator(sys.stdin, sys.stderr) if args.port is not None and interactive else None
+    try:
+        result = run_checked(args.scenario[0], port=args.port, runs_dir=args.runs, model=args.model,
+                             camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
+                             operator=operator, live=args.live)
+    except ScenarioSkipped as exc:
+        if args.json:
+            print(json.dumps({"scenario": exc.scenario, "skipped": exc.reason}, indent=2))
+        print(f"amos-hil: {exc}", file=sys.stderr)
+        return EXIT_SKIPPED
+    print(json.dumps(result.to_dict(), indent=2) if args.json else format_table(result))
+    if result.interrupted:
+        print(f"amos-hil: {result.scenario.name} interrupted: the robot stopped and stands", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return verdict_exit(result)
