@@ -15,9 +15,8 @@ from jsonschema import Draft202012Validator
 
 from amos.capture import LOG_TOPIC, StopReason, read_capture
 
-pytest.importorskip("emulator.serve")
-from test_runtime_emulator import emulator  # noqa: E402,F401 - the emulator process fixture
-from test_runtime_vision import trained, vision  # noqa: E402,F401 - shared session fixture
+from test_runtime_emulator import emulator  # noqa: F401 - the emulator process fixture
+from test_runtime_vision import trained, vision  # noqa: F401 - shared session fixture
 
 SCENARIO = """
 name = "log-sources"

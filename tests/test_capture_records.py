@@ -122,7 +122,6 @@ def test_log_handler_puts_log_records_into_the_capture(tmp_path):
 
 # -- a real capture ----------------------------------------------------------------------------
 
-pytest.importorskip("emulator.serve")
 from test_runtime_emulator import emulator  # noqa: E402,F401 - the emulator process fixture
 from test_runtime_vision import trained, vision  # noqa: E402,F401 - shared session fixture
 

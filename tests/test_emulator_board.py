@@ -203,8 +203,6 @@ def _sender_commands(commands: list[float]) -> np.ndarray:
 
 def _golden_frames(fixtures_dir):
     path = fixtures_dir / "mboard" / "motor_frames.json"
-    if not path.exists():
-        pytest.skip("fixtures/mboard/motor_frames.json is absent")
     return json.loads(path.read_text())["vectors"]
 
 
@@ -296,8 +294,6 @@ def test_reply_channels_plausible_and_deterministic():
 def test_golden_sensor_replies_match_test_side_decoding(fixtures_dir):
     """Pins the test-side reference decoding used above to the hand-made vectors."""
     path = fixtures_dir / "mboard" / "sensor_replies.json"
-    if not path.exists():
-        pytest.skip("fixtures/mboard/sensor_replies.json is absent")
     for vec in json.loads(path.read_text())["vectors"]:
         raw = bytes.fromhex(vec["reply_hex"])
         assert np.allclose(ref_foot(raw), vec["foot"], atol=1e-6), vec["name"]

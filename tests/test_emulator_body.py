@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 
 import numpy as np
 import pytest
@@ -15,9 +14,6 @@ from emulator.joints import LEG_NAMES, LIMITS_DEG, MOTOR_NAMES, command_to_degre
 from emulator.servo import Servos, ServoSpec
 from emulator.terrain import Ground
 
-needs_controller = pytest.mark.skipif(
-    importlib.util.find_spec("amos.control") is None, reason="amos.control is not there yet"
-)
 STANDING = Robot(Course.uniform("stiff")).state.joint_deg
 
 
@@ -231,7 +227,6 @@ def walk(group: str, c: float, seconds: float, direction: str = "forward"):
     return states
 
 
-@needs_controller
 def test_tripod_walks_forward_on_stiff_ground():
     states = walk("stiff", 0.19, 12.0)
     start, end = states[len(states) // 3], states[-1]
@@ -246,7 +241,6 @@ def test_tripod_walks_forward_on_stiff_ground():
     assert 1.5 < current.mean() < 12.0
 
 
-@needs_controller
 def test_backward_input_walks_backward_and_stop_stops():
     back = walk("stiff", 0.19, 10.0, "backward")
     assert back[-1].x_m < -0.3
@@ -255,7 +249,6 @@ def test_backward_input_walks_backward_and_stop_stops():
     assert not np.array([s.foot_on_ground for s in stop]).all()  # it still steps in place
 
 
-@needs_controller
 def test_loose_ground_loses_more_distance_with_the_fast_gait():
     ratios = []
     for c in (0.04, 0.19):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import subprocess
@@ -16,9 +15,6 @@ from emulator.sweep import (
     SweepError, Trace, controller_trace, cycle_starts, measure, parse_c_range, parse_trace, sweep,
 )
 
-needs_controller = pytest.mark.skipif(
-    importlib.util.find_spec("amos.control") is None, reason="amos.control is not there yet"
-)
 HEADER = "step,cpg0,cpg1,pcpg0,pcpg1," + ",".join(
     "TR0 TR1 TR2 TL0 TL1 TL2 CR0 CR1 CR2 CL0 CL1 CL2 FR0 FR1 FR2 FL0 FL1 FL2 BJ".split()
 )
@@ -64,7 +60,6 @@ def test_a_standing_robot_has_no_energy_per_metre():
     assert energy is None and abs(speed) < 0.005
 
 
-@needs_controller
 def test_sweep_cli_json():
     done = subprocess.run(
         [sys.executable, "-m", "emulator", "sweep", "--group", "stiff", "--c", "0.10,0.19", "--seconds", "6", "--json"],
@@ -98,7 +93,6 @@ PAPER_ORDER = {
 }
 
 
-@needs_controller
 @pytest.mark.parametrize("group", sorted(PAPER_ORDER))
 def test_each_ground_ranks_the_papers_three_gaits_as_the_paper(group):
     """Decided (issue 13): stiff and vegetated peak at c = 0.17, not 0.19, over the whole sweep (the
@@ -112,7 +106,6 @@ def test_each_ground_ranks_the_papers_three_gaits_as_the_paper(group):
     assert tuple(ranked) == PAPER_ORDER[group], energy
 
 
-@needs_controller
 @pytest.mark.timeout(1800)  # 19 points of 28 simulated seconds: 2-3 min on an idle 2-core box
 @pytest.mark.parametrize("group, best", [("loose", 0.04), ("rough", 0.06)])
 def test_loose_and_rough_pick_the_papers_c_over_the_whole_sweep(group, best):
@@ -120,7 +113,6 @@ def test_loose_and_rough_pick_the_papers_c_over_the_whole_sweep(group, best):
     assert result["best_c"] == best, result["points"]
 
 
-@needs_controller
 def test_the_tetrapod_wins_on_gravel_with_other_stones():
     """Other ground seeds lay other stones; the sweep's 24 s points still put c = 0.06 first."""
     for seed in (1, 2, 3):

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.runner_model import default_model, ensure_model, image_source, terrain_data
+from hil.runner_model import default_model, ensure_model, image_source
 from hil.runner_capture import TruthTail
 from hil.runner_processes import CAMERA_SIZE, EMULATOR_START_S
 from hil.scenario import Scenario, load_scenario
@@ -78,11 +78,10 @@ class TruthOperator(threading.Thread):
 
 
 @pytest.fixture
-def terrain_images() -> None:
-    """Rehearsals need the real terrain images: the rig path checks the model against the gait
-    table, and the generated textures' model has classes (mud, fine_gravel) it rightly refuses."""
-    if not terrain_data().is_dir():
-        pytest.skip(f"needs the terrain images at {terrain_data()}")
+def terrain_images(terrain_dir: Path) -> None:
+    """Rehearsals need the real terrain images (the data rule, tests/conftest.py): the rig path checks
+    the model against the gait table, and the generated textures' model has classes (mud,
+    fine_gravel) it rightly refuses."""
 
 
 def rehearse(name: str, work: Path, late: int = 0) -> dict:

@@ -9,14 +9,14 @@ import threading
 import time
 
 import pytest
+from websockets.sync.client import connect
 
 from amos.capture import CaptureError
 from amos.capture.live import SERVER_STOP_S, LiveStats, LiveView, parse_live_address
 from amos.runtime import RunConfig, run_stack
 
-websockets = pytest.importorskip("websockets.sync.client")
-from test_runtime_emulator import emulator  # noqa: E402,F401 - fixture
-from test_runtime_vision import trained  # noqa: E402,F401 - shared session fixture
+from test_runtime_emulator import emulator  # noqa: F401 - fixture
+from test_runtime_vision import trained  # noqa: F401 - shared session fixture
 
 WANTED = ("/camera/image", "/control/commands", "/mboard/sensors")
 _MESSAGE_DATA = 0x01
@@ -29,7 +29,7 @@ class FoxgloveClient:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                self._connection = websockets.connect(
+                self._connection = connect(
                     url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], close_timeout=1)
                 break
             except OSError:

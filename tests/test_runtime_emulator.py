@@ -12,8 +12,7 @@ import pytest
 from amos.capture import read_capture
 from amos.runtime import EXIT_OK, EXIT_SAFETY_STOP, RunConfig, run_stack
 
-pytest.importorskip("emulator.serve")
-from test_runtime_vision import trained, vision  # noqa: E402,F401 - shared session fixture
+from test_runtime_vision import trained, vision  # noqa: F401 - shared session fixture
 
 
 class Emulator:

@@ -24,9 +24,8 @@ from amos.mboard import encode_motors
 from amos.runtime import RunConfig, RunError, standing_posture
 from amos.runtime.config import EXIT_CAPTURE_FAILED, EXIT_SIGNAL_BASE
 
-pytest.importorskip("emulator.serve")
-from emulator.wiring import bytes_to_degrees  # noqa: E402
-from test_runtime_emulator import emulator  # noqa: E402,F401 - the emulator fixture
+from emulator.wiring import bytes_to_degrees
+from test_runtime_emulator import emulator  # noqa: F401 - the emulator fixture
 
 STANDING = encode_motors(standing_posture())
 #: The standing posture as the emulator decodes the frame (0x01, 32 port bytes, end byte).

@@ -11,13 +11,13 @@ from pathlib import Path
 import cv2
 import pytest
 
+from amos import vision
 from amos.capture import read_capture
 from amos.runtime import EXIT_OK, RunConfig, run_stack
 from amos.runtime.sched import LoopTuning
 
 from test_runtime_stack import PtyBoard
 
-vision = pytest.importorskip("amos.vision")
 
 
 @pytest.fixture(scope="session")

@@ -245,7 +245,6 @@ def test_bad_configuration_is_a_vision_error(photos):
 
 
 def test_surf_features_plug_in(photos):
-    pytest.importorskip("amos.vision.surf")
     (images, labels), (test_images, test_labels) = photos
     model = TerrainClassifier(features="surf", **SMALL).fit(images, labels)
     assert model.pipeline_[-2].vocabulary_.shape == (24, 64)

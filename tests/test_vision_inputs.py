@@ -276,7 +276,6 @@ def test_two_writers_of_one_model_never_share_a_partial_file(hue_model, tmp_path
 # -- training on every image ----------------------------------------------------------------
 
 
-@pytest.mark.realdata
 def test_train_all_reports_cross_validated_accuracy(terrain_dir, tmp_path, capsys):
     data = tmp_path / "terrain"
     for name in ("brick", "grass", "gravel"):

@@ -1,13 +1,10 @@
-"""The classifier on the real terrain and object photos (skipped where ../shared/data is absent)."""
+"""The classifier on the real terrain and object photos (tests/conftest.py: the real-data rule)."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from amos.vision import block_split, load_image_folder, run_config
-
-pytestmark = pytest.mark.realdata
 
 
 def _subset(folder, split, per_class_test: int):
