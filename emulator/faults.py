@@ -12,6 +12,12 @@ kind of fault, so adding one fault does not change when another fires.
   servo stops following its commands and holds its angle;
 - disconnect_at SECONDS: at that simulated time the board closes its pty and
   removes the link, as if the USB-serial adapter were pulled.
+
+In lockstep, lateness is simulated time, not a wait: the board holds nothing
+back but sends a lockstep notice at once (``lockstep_notice``) — the reply is
+late by so many ms, or will not come — and the host judges it against its own
+timeout, so a late or dropped reply is decided the same on a quiet and on a
+loaded machine. In realtime the reply is really held back (or never sent).
 """
 
 from __future__ import annotations
@@ -23,6 +29,21 @@ import numpy as np
 
 from emulator.errors import EmulatorError
 from emulator.joints import MOTOR_NAMES
+
+
+#: First bytes of every lockstep notice. A notice is 33 ASCII bytes ending in a newline, the length of
+#: a reply, which always ends in 0x00: a notice is never taken for a reply.
+NOTICE_PREFIX = b"#lockstep "
+NOTICE_LEN = 33
+
+
+def lockstep_notice(late_s: float | None) -> bytes:
+    """The lockstep notice for a reply ``late_s`` seconds late, or (None) for one that will not come.
+
+    ``#lockstep late   300.0 ms`` or ``#lockstep no reply``, padded with spaces to 32 bytes, then a newline.
+    """
+    text = "no reply" if late_s is None else f"late {late_s * 1000:7.1f} ms"
+    return (NOTICE_PREFIX + text.encode("ascii")).ljust(NOTICE_LEN - 1) + b"\n"
 
 
 class FaultError(EmulatorError):

@@ -36,6 +36,13 @@ host writes faster than the line carries them wait in the board's receive
 buffer (RX_BUFFER_BYTES); what does not fit is dropped and counted
 (`rx_dropped_bytes` in the truth, a warning in the log), as on a real UART,
 so a flood of bytes is never replayed for minutes.
+
+Late and dropped replies (emulator.faults): in realtime a late reply is held
+back late_ms and a dropped one never sent; in lockstep the board never makes
+the host wait for a fault but sends a lockstep notice at once — the reply is
+late by late_ms of simulated time (the reply follows), or will not come
+(dropped, or its request was corrupted away on the line) — so the host decides
+in simulated time whether it timed out, whatever the machine's load.
 """
 
 from __future__ import annotations
@@ -60,7 +67,7 @@ import numpy as np
 from emulator.board import REPLY_LEN, BoardProtocol, Garbage, Junk, ReceivedMotorFrame, SensorRequest
 from emulator.camera import CAMERA_AHEAD_M, CameraView
 from emulator.errors import EmulatorError
-from emulator.faults import FaultInjector, FaultSpec, merge, parse_stuck_servo, spec_from_table
+from emulator.faults import FaultInjector, FaultSpec, lockstep_notice, merge, parse_stuck_servo, spec_from_table
 from emulator.sensors import SensorEncoder, SensorReply
 from emulator.truth import TruthWriter, truth_line
 from emulator.wiring import bytes_to_degrees
@@ -218,6 +225,8 @@ class BoardServer:
         self.encoder = encoder
         self.truth = truth
         self.protocol = BoardProtocol()
+        #: Lockstep with corruption: the host's bytes as sent, to find requests the line corrupted away.
+        self._sent = BoardProtocol() if lockstep and faults.spec.corrupt_rate > 0 else None
         self.steps = 0
         self.frames = 0
         self.garbage_bytes = 0
@@ -275,7 +284,9 @@ class BoardServer:
 
     def _on_bytes(self, data: bytes, t_read: float) -> None:
         data = self._into_rx_buffer(data, t_read)
+        sent = self._requests_in(self._sent, data)
         data = self.faults.corrupt(data)
+        seen = 0
         start = max(self._rx_end, t_read)
         first = self.protocol.bytes_received
         self._rx_end = start + len(data) * self.byte_s
@@ -288,6 +299,7 @@ class BoardServer:
                     return
                 self._on_frame(event)
             elif isinstance(event, SensorRequest):
+                seen += 1
                 self._on_request(arrival)
             elif isinstance(event, Garbage):
                 self.garbage_bytes += event.n_bytes
@@ -296,8 +308,20 @@ class BoardServer:
                 log.debug("skipped %d bytes after a sensor request", event.n_bytes)
             if self.disconnected or self.stopping:
                 return
+        if sent > seen:  # lockstep: the host would wait for these in vain
+            log.info("fault: %d sensor request(s) corrupted on the line", sent - seen)
+            self.link.write(lockstep_notice(None) * (sent - seen))
         # Everything the host had written is read: a request's junk tail is over.
         self.protocol.line_idle()
+        if self._sent is not None:
+            self._sent.line_idle()
+
+    @staticmethod
+    def _requests_in(protocol: BoardProtocol | None, data: bytes) -> int:
+        """Sensor requests in ``data`` as ``protocol`` parses it (0 without one)."""
+        if protocol is None:
+            return 0
+        return sum(isinstance(e, SensorRequest) for e in protocol.receive_data(data))
 
     def _into_rx_buffer(self, data: bytes, t_read: float) -> bytes:
         """The part of data the board's receive buffer takes at t_read; the rest is dropped and counted."""
@@ -330,16 +354,19 @@ class BoardServer:
     def _on_request(self, arrival: float) -> None:
         if self.faults.drop_reply():
             log.info("fault: dropped the reply to a sensor request")
+            if self.lockstep:
+                self.link.write(lockstep_notice(None))
             return
         state = self.robot.state
         reading = SensorReply(self.steps, state.foot_force_N, state.current_A, state.pitch_deg)
         reply = self.faults.corrupt(self.protocol.reply(self.encoder.encode(reading)))
-        done = max(arrival, self._tx_end) + REPLY_LEN * self.byte_s + self.faults.reply_delay_s()
+        late_s = self.faults.reply_delay_s()
+        done = max(arrival, self._tx_end) + REPLY_LEN * self.byte_s + (0.0 if self.lockstep else late_s)
         self._wait_until(done)
         if self.stopping:
             return
         self._tx_end = done
-        self.link.write(reply)
+        self.link.write(lockstep_notice(late_s) + reply if self.lockstep and late_s else reply)
 
     def _step(self) -> None:
         for servo in self.faults.servos_to_stick(self.robot.state.t_s):

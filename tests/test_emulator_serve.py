@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import serial
 
+from emulator.faults import lockstep_notice
 from emulator.joints import LEG_NAMES, LIMITS_DEG, MOTOR_NAMES, degrees_to_command
 from emulator.wiring import commands_to_ports
 
@@ -314,26 +315,48 @@ def test_no_faults_means_identical_replies(emulator):
 
 
 def test_drop_rate_one_leaves_requests_unanswered_but_steps(emulator):
+    """In lockstep the board says at once that no reply comes (lockstep_notice); in realtime it is silent."""
     emu = emulator("--drop-rate", "1")
+    assert emu.exchange(frame_for(STAND_DEG)) == lockstep_notice(None)
+    assert emu.exchange(frame_for(STAND_DEG)) == lockstep_notice(None)
+    assert len(emu.truth()) == 2 and emu.proc.poll() is None
+    emu.stop()
+    emu = emulator("--drop-rate", "1", "--mode", "realtime")
     emu.port.timeout = 0.3
     assert emu.exchange(frame_for(STAND_DEG)) == b""
-    assert emu.exchange(frame_for(STAND_DEG)) == b""
-    assert len(emu.truth()) == 2 and emu.proc.poll() is None
+
+
+def test_a_request_corrupted_on_the_line_gets_a_no_reply_notice_in_lockstep(emulator):
+    """Every byte corrupted: no request reaches the board, and the host is told so at once (not left waiting)."""
+    emu = emulator("--corrupt-rate", "1")
+    emu.port.timeout = 5
+    started = time.monotonic()
+    assert emu.exchange() == lockstep_notice(None)
+    assert time.monotonic() - started < 4
 
 
 def test_course_faults_table_and_flag_override(tmp_path, emulator):
     course = tmp_path / "course.toml"
     course.write_text("[[segment]]\nterrain = 'sand'\nlength_m = 5\n[faults]\ndrop_rate = 1.0\n")
     emu = emulator("--course", str(course))
-    emu.port.timeout = 0.3
-    assert emu.exchange() == b""
+    assert emu.exchange() == lockstep_notice(None)
     assert emu.stop()[0] == 0
     emu = emulator("--course", str(course), "--drop-rate", "0")
     assert emu.exchange()[-1] == 0
 
 
-def test_late_reply_comes_late(emulator):
+def test_late_reply_is_a_notice_then_the_reply_at_once_in_lockstep(emulator):
     emu = emulator("--late-rate", "1", "--late-ms", "400")
+    emu.port.timeout = 5
+    started = time.monotonic()
+    emu.port.write(REQUEST)
+    assert emu.port.read(33) == lockstep_notice(0.4)
+    reply = emu.port.read(33)
+    assert len(reply) == 33 and reply[-1] == 0 and time.monotonic() - started < 0.4 + 3
+
+
+def test_late_reply_comes_late_in_realtime(emulator):
+    emu = emulator("--late-rate", "1", "--late-ms", "400", "--mode", "realtime")
     emu.port.timeout = 0.1
     emu.port.write(REQUEST)
     early = emu.port.read(33)
@@ -418,15 +441,17 @@ def test_a_flood_fills_the_receive_buffer_the_rest_is_dropped_and_counted(emulat
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_ends_a_long_wait_for_a_reply(emulator, sig):
-    emu = emulator("--late-rate", "1", "--late-ms", "10000")  # every reply ten seconds late
-    emu.port.write(frame_for(STAND_DEG) + REQUEST)
-    while not emu.truth_path.read_text():  # the frame was stepped: the board now waits to reply
+    """Realtime, where a late reply is really held back (in lockstep lateness is a notice, no wait)."""
+    emu = emulator("--late-rate", "1", "--late-ms", "10000", "--mode", "realtime")  # every reply ten seconds late
+    while not emu.truth_path.read_text():  # the board is stepping
         time.sleep(0.01)
+    emu.port.write(REQUEST)
+    time.sleep(0.3)  # the board now holds the reply back
     emu.port.close()
     emu.port = None
     emu.proc.send_signal(sig)
     out, err = emu.proc.communicate(timeout=5)  # before the reply would have gone out
-    assert emu.proc.returncode == 0 and out.strip() == "stopped 1", err
+    assert emu.proc.returncode == 0 and out.strip().startswith("stopped "), err
     assert not emu.link.is_symlink()
 
 

@@ -32,12 +32,14 @@ CLOSE = object()  # script action: close the board's end
 class Board:
     """Board side of a connection: answers each sensor request (0x02 0x00) with
     the next scripted action — bytes to send, None for silence, or CLOSE — and
-    keeps the motor frames it receives; `on_motor` bytes are sent after each."""
+    keeps the motor frames it receives; `on_motor` bytes are sent after each.
+    `delay_s`: how long each answer is held back (a board on a loaded host)."""
 
-    def __init__(self, read, write, close, fileno, script, on_motor=b""):
+    def __init__(self, read, write, close, fileno, script, on_motor=b"", delay_s=0.0):
         self._read, self._write, self._close, self._fd = read, write, close, fileno
         self.script = list(script)
         self.on_motor = on_motor
+        self.delay_s = delay_s
         self.motor_frames: list[bytes] = []
         self.requests = 0
         self.motor_reply_sent = threading.Event()
@@ -77,6 +79,7 @@ class Board:
                         self.close()
                         return
                     if action:
+                        time.sleep(self.delay_s)
                         self._write(action)
                 else:
                     del buf[:1]
@@ -98,11 +101,11 @@ def pty_board():
     """Factory: a Board on the master side of a fresh pty; yields (board, slave path)."""
     made = []
 
-    def make(script, on_motor=b""):
+    def make(script, on_motor=b"", delay_s=0.0):
         master, slave = os.openpty()
         board = Board(
             lambda n: os.read(master, n), lambda b: os.write(master, b),
-            lambda: os.close(master), master, script, on_motor,
+            lambda: os.close(master), master, script, on_motor, delay_s,
         )
         made.append((board, slave))
         return board, os.ttyname(slave)
@@ -198,6 +201,66 @@ def test_silence_raises_link_timeout(pty_board):
         with pytest.raises(LinkTimeout, match="no reply"):
             link.read_sensors()
         assert link.counters.timeouts == 1 and link.counters.requests == 1
+
+
+# -- lockstep: the emulator's notices, judged in simulated time ------------------------------------------
+
+#: The lockstep notices as bytes (pinned here for both sides: emulator.faults writes them, the link reads them).
+LATE_300 = b"#lockstep late   300.0 ms       \n"
+LATE_50 = b"#lockstep late    50.0 ms       \n"
+NO_REPLY = b"#lockstep no reply              \n"
+
+
+def test_the_emulator_writes_the_notices_the_link_reads():
+    from emulator.faults import lockstep_notice
+
+    assert (lockstep_notice(0.3), lockstep_notice(0.05), lockstep_notice(None)) == (LATE_300, LATE_50, NO_REPLY)
+
+
+@pytest.mark.parametrize("notice, detail", [(NO_REPLY, "will not reply"), (LATE_300, "300 ms late")])
+def test_lockstep_notice_beyond_the_timeout_is_a_timeout_at_once(pty_board, notice, detail):
+    board, path = pty_board([notice + REPLY if notice == LATE_300 else notice, REPLY2])
+    with MBoardLink(path, timeout=0.2, lockstep=True) as link:
+        started = time.monotonic()
+        with pytest.raises(LinkTimeout, match=f"within 0.2 s of simulated time.*{detail}"):
+            link.read_sensors()
+        assert time.monotonic() - started < 5  # not the wall-clock wait for a silent line
+        assert link.read_sensors().raw.tobytes() == REPLY2[:32]  # a late reply's bytes were stale: dropped
+        c = link.counters
+    assert (c.timeouts, c.replies) == (1, 1)
+
+
+def test_lockstep_notice_within_the_timeout_is_a_reply(pty_board):
+    board, path = pty_board([LATE_50 + REPLY])
+    with MBoardLink(path, timeout=0.2, lockstep=True) as link:
+        assert link.read_sensors().raw.tobytes() == REPLY[:32]
+        assert link.counters.timeouts == 0
+    board, path = pty_board([LATE_50 + REPLY])
+    with MBoardLink(path, timeout=0.04, lockstep=True) as link:  # the same lateness against a shorter timeout
+        with pytest.raises(LinkTimeout, match="50 ms late"):
+            link.read_sensors()
+
+
+def test_lockstep_waits_out_host_load_but_not_a_stopped_board(pty_board, monkeypatch):
+    """A reply later than the real-time timeout (host load) is taken; a silent lockstep board is a timeout."""
+    import amos.mboard.link as link_module
+
+    board, path = pty_board([REPLY], delay_s=0.3)
+    with MBoardLink(path, timeout=0.05, lockstep=True) as link:
+        assert link.read_sensors().raw.tobytes() == REPLY[:32]
+    monkeypatch.setattr(link_module, "LOCKSTEP_WAIT_S", 0.1)
+    board, path = pty_board([None])
+    with MBoardLink(path, timeout=0.05, lockstep=True) as link:
+        with pytest.raises(LinkTimeout, match="lockstep board .* it has stopped"):
+            link.read_sensors()
+
+
+def test_lockstep_bad_reply_is_rerequested_without_waiting_for_quiet(pty_board):
+    board, path = pty_board([BAD_SYNC, REPLY])
+    with MBoardLink(path, timeout=0.2, lockstep=True) as link:
+        started = time.monotonic()
+        assert link.read_sensors().raw.tobytes() == REPLY[:32]
+        assert time.monotonic() - started < 5 and link.counters.resyncs == 1
 
 
 def test_closed_peer_raises_link_closed_not_a_hang(pty_board):

@@ -30,6 +30,8 @@ from amos.runtime import (
 
 ROOT = Path(__file__).resolve().parents[1]
 REPLY = bytes([100] * 32 + [0])
+#: The emulator's lockstep notice for a reply that will not come (pinned in test_mboard_link).
+NO_REPLY = b"#lockstep no reply              \n"
 
 
 class PtyBoard:
@@ -38,7 +40,9 @@ class PtyBoard:
     mode "ok": always answer; "silent": stop answering after ``answers`` replies;
     "corrupt": after ``answers`` replies, answer with a wrong sync byte;
     "hangup": close the master after ``answers`` replies; "drop": leave the requests
-    numbered in ``drop`` (0-based) unanswered.
+    numbered in ``drop`` (0-based) unanswered. It stands in for the emulator in
+    lockstep: a request it leaves unanswered gets the lockstep notice "no reply"
+    (amos.mboard.link), as the emulator's does, and the link times out at once.
     """
 
     def __init__(self, mode: str = "ok", answers: int = 10**9) -> None:
@@ -77,10 +81,13 @@ class PtyBoard:
     def _answer(self) -> None:
         self.requests += 1
         if self.requests - 1 in self.drop:
+            os.write(self.master, NO_REPLY)
             return
         if self.replies < self.answers:
             self.replies += 1
             os.write(self.master, REPLY)
+        elif self.mode == "silent":
+            os.write(self.master, NO_REPLY)
         elif self.mode == "corrupt":
             os.write(self.master, REPLY[:-1] + b"\x07")
         elif self.mode == "hangup":

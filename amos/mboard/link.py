@@ -12,6 +12,14 @@ keep arriving misaligned for ``timeout``, the request is repeated, at most
 ``max_rerequests`` times. Silence after a request raises LinkTimeout at once;
 a vanished port (EOF, EIO from a closed pty peer, unplugged adapter) raises
 LinkClosed.
+
+Lockstep (``lockstep=True``, against the emulator in lockstep): the run has no
+deadline, so ``timeout`` is simulated time. The emulator answers each request
+at once with its reply (33 bytes, a bad one repeated at once), or with a
+lockstep notice that the reply is late by so many ms of simulated time (the
+reply follows) or will not come; a notice at or beyond ``timeout`` is a
+LinkTimeout, as the same lateness is in real time. The line itself is given
+LOCKSTEP_WAIT_S, which no loaded host reaches: only a stopped board is that quiet.
 """
 
 from __future__ import annotations
@@ -27,7 +35,7 @@ import serial
 
 from amos.mboard.codec import SENSOR_REQUEST, encode_motors
 from amos.mboard.errors import LinkClosed, LinkSyncError, LinkTimeout, PortOpenError
-from amos.mboard.sensors import SensorReading
+from amos.mboard.sensors import REPLY_LEN, SensorReading
 from amos.mboard.stream import ReplyDecoder
 
 log = logging.getLogger(__name__)
@@ -36,6 +44,12 @@ log = logging.getLogger(__name__)
 BAUDRATE = 57600
 #: Most stale bytes thrown away before one request (about 0.7 s of line time).
 MAX_DISCARD = 4096
+#: Lockstep: seconds of wall time a silent line is waited for (a lockstep board is never silent).
+LOCKSTEP_WAIT_S = 10.0
+#: Lockstep notice from the emulator: 33 ASCII bytes, ``#lockstep late   300.0 ms`` or
+#: ``#lockstep no reply`` padded with spaces, then a newline (never 0x00, which ends every reply).
+#: The emulator writes them with its own code (emulator.faults.lockstep_notice).
+NOTICE_PREFIX = b"#lockstep "
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,7 +79,9 @@ class MBoardLink:
     a reply with a wrong sync byte. on_bytes(direction, data) is called with
     "tx" / "rx" and every chunk written or read, stale bytes included.
     write_pause_s: sleep before and after each motor write (the original driver
-    slept 10 ms; 0 here because the runtime paces the loop).
+    slept 10 ms; 0 here because the runtime paces the loop). lockstep: the
+    board is the emulator in lockstep and ``timeout`` is simulated time (see
+    the module docstring).
     """
 
     def __init__(
@@ -75,6 +91,7 @@ class MBoardLink:
         max_rerequests: int = 3,
         on_bytes: Callable[[str, bytes], None] | None = None,
         write_pause_s: float = 0.0,
+        lockstep: bool = False,
     ) -> None:
         if not timeout > 0:
             raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
@@ -87,6 +104,8 @@ class MBoardLink:
         self._max_rerequests = max_rerequests
         self._on_bytes = on_bytes
         self._write_pause_s = write_pause_s
+        self._lockstep = lockstep
+        wait = LOCKSTEP_WAIT_S if lockstep else timeout
         self._decoder = ReplyDecoder()
         self._frames_sent = self._requests = self._replies = 0
         self._resyncs = self._timeouts = self._discarded = 0
@@ -97,8 +116,8 @@ class MBoardLink:
                 bytesize=serial.EIGHTBITS,
                 parity=serial.PARITY_NONE,
                 stopbits=serial.STOPBITS_ONE,
-                timeout=timeout,
-                write_timeout=timeout,
+                timeout=wait,
+                write_timeout=wait,
                 exclusive=True,
             )
         except (serial.SerialException, ValueError, OSError) as exc:
@@ -193,6 +212,9 @@ class MBoardLink:
         while True:
             needed = self._decoder.bytes_needed
             data = self._read(needed)
+            if self._lockstep and received == 0 and data.startswith(NOTICE_PREFIX):
+                self._on_notice(data)
+                continue  # late, but within the timeout: the reply follows
             received += len(data)
             readings = self._decoder.feed(data)
             if readings:
@@ -202,13 +224,34 @@ class MBoardLink:
             if len(data) < needed:  # the line was quiet for `timeout`
                 if received == 0:
                     self._timeouts += 1
+                    if self._lockstep:
+                        raise LinkTimeout(f"no reply from the lockstep board on {self.port} within "
+                                          f"{LOCKSTEP_WAIT_S} s: it answers at once, so it has stopped")
                     raise LinkTimeout(
                         f"no reply from the board on {self.port} within {self._timeout} s: "
                         "is it powered and connected?"
                     )
                 return None
-            if time.monotonic() > deadline:
+            if self._lockstep and received >= REPLY_LEN:  # the board's whole answer, and no reply in it
                 return None
+            if not self._lockstep and time.monotonic() > deadline:
+                return None
+
+    def _on_notice(self, notice: bytes) -> None:
+        """Act on a lockstep notice: LinkTimeout if the reply is not there within ``timeout`` (simulated)."""
+        text = notice.decode("ascii", "replace").strip()
+        words = text.split()
+        try:
+            late_s = float(words[2]) / 1000 if words[1] == "late" else float("inf")
+        except (IndexError, ValueError):
+            late_s = float("inf")  # not a lateness: nothing will come
+        if late_s < self._timeout:
+            log.debug("%s: within the %g s timeout", text, self._timeout)
+            return
+        self._timeouts += 1
+        detail = "the board will not reply" if late_s == float("inf") else f"the reply is {late_s * 1000:g} ms late"
+        raise LinkTimeout(f"no reply from the board on {self.port} within {self._timeout} s of simulated time "
+                          f"(lockstep: {detail})")
 
     def _discard_input(self) -> None:
         # Loop: some backends (socket://) report only "something is waiting".

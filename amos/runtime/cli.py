@@ -47,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-link-failures", type=int, default=default["max_link_failures"], metavar="N",
                    help="consecutive failed exchanges before the safety stop (default %(default)s)")
     p.add_argument("--link-timeout", type=float, default=default["link_timeout_s"], metavar="S",
-                   help="seconds to wait for each board reply (default %(default)s)")
+                   help="seconds without a board reply that fail an exchange: wall time in real time, simulated time "
+                        "in lockstep (the emulator says at once how late a reply is; default %(default)s)")
     p.add_argument("--classifier-timeout", type=float, default=default["classifier_timeout_s"], metavar="S",
                    help="report the classifier silent after this long without a result (default %(default)s)")
     p.add_argument("--rt-priority", type=int, default=default["rt_priority"], metavar="N",

@@ -37,7 +37,8 @@ class RunConfig:
     None runs until stopped. frame_every: lockstep only, one frame per k steps.
     record: MCAP path or None. rt_priority: real time only, SCHED_FIFO priority
     (1..99) for the loop's thread, 0 for normal scheduling. scenario and
-    metadata go into the capture.
+    metadata go into the capture. link_timeout_s: wall time in real time,
+    simulated time in lockstep (amos.mboard.link).
     """
 
     port: str

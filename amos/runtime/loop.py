@@ -354,7 +354,8 @@ def _open(stack: contextlib.ExitStack, config: RunConfig, selector: GaitSelector
     clock = LockstepClock() if config.clock == "lockstep" else RealtimeClock()
     problems = stack.enter_context(loop_scheduling(not clock.lockstep, config.rt_priority))
     rec = RunRecorder()
-    link = stack.enter_context(MBoardLink(config.port, timeout=config.link_timeout_s, on_bytes=rec.on_bytes))
+    link = stack.enter_context(MBoardLink(config.port, timeout=config.link_timeout_s, on_bytes=rec.on_bytes,
+                                               lockstep=clock.lockstep))
     if recorder is None and config.record is not None:
         recorder = Recorder(config.record, run_metadata(config, selector.table.source))
         stack.callback(_close_capture, recorder, rec)
