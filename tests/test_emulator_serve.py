@@ -229,7 +229,9 @@ def test_garbage_and_junk_do_not_derail_the_board(emulator):
 def test_realtime_mode_steps_on_its_own(emulator):
     emu = emulator("--mode", "realtime")
     assert emu.lines["mode"] == "realtime"
-    time.sleep(0.5)
+    deadline = time.monotonic() + 60  # however loaded the host: three steps without a frame
+    while emu.truth_path.read_text().count("\n") < 3 and time.monotonic() < deadline:
+        time.sleep(0.05)
     reply = emu.exchange()
     assert reply[-1] == 0
     steps = emu.truth()

@@ -54,6 +54,7 @@ def test_realtime_loop_keeps_its_period_and_jitter(hil_run) -> None:
     assert abs(truth[-1].log_time_ns - steps[-1].log_time_ns) < 5e9
 
 
+@pytest.mark.realtime  # wall clock: a loaded host cannot promise it (pyproject: left out by default)
 def test_a_loop_bound_the_run_cannot_meet_fails_with_the_reason(hil_run) -> None:
     scenario = load_scenario(SCENARIOS / "realtime-floor.toml")
     strict = dataclasses.replace(

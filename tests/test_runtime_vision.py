@@ -167,6 +167,7 @@ def test_silent_classifier_is_reported_and_the_legs_keep_walking(trained, pty_bo
     assert any("classifier silent" in w for w in summary.warnings)
 
 
+@pytest.mark.realtime  # wall clock: a loaded host cannot promise it (pyproject: left out by default)
 def test_realtime_vision_never_blocks_the_loop(trained, pty_board, tmp_path):
     model, sure = trained
     folder = _folder(tmp_path, sure["gravel"][:8])
@@ -233,6 +234,7 @@ def test_process_classifier_matches_the_model_and_survives_bad_frames(trained, t
         remote.close()
 
 
+@pytest.mark.realtime  # wall clock: a loaded host cannot promise it (pyproject: left out by default)
 def test_realtime_run_with_a_model_file_and_real_time_priority(trained, pty_board, tmp_path):
     import os
 
