@@ -3,6 +3,7 @@
 Usage: .venv/bin/python benchmarks/vision_camera_rate.py [--data ../shared/data/terrain]
        [--only NAME ...] [--train-per-class N] [--test-every K] [--frames 40] [--repeat 3] [--models DIR] [--no-breakdown]
        .venv/bin/python benchmarks/vision_camera_rate.py --sift-sweep [--frames 40] [--repeat 3]
+       .venv/bin/python benchmarks/vision_camera_rate.py --stream [--frames 60] [--model FILE]
 
 Every configuration is a TerrainClassifier trained on all training images
 (or ``--train-per-class N`` of them, evenly spaced) of the terrain block
@@ -33,6 +34,18 @@ unchanged: configurations that differ only there share one trained model
 (``max_side`` then only changes how camera frames are shrunk).
 ``--models DIR`` keeps the trained models there and reuses them.
 Prints JSON lines and Markdown tables.
+
+``--stream`` is the camera rate as the running stack meets it: the emulator
+(lockstep, fig12a's course, its held-out image block 0.8:1.0, 640x360
+pictures, one image every 2 cm of course so that no two frames show the same
+photo) is walked by the production controller over the link, and every 10
+control steps (the bench's frame_every) one JPEG is fetched from its camera
+server (``/frame.jpg``, what the lockstep stack classifies). Each distinct
+frame is then decoded (``cv2.imdecode``) and classified once, on one thread,
+by the bench's model (or ``--model``): the rate is 1 / the median of those
+per-frame times, decoding included. Decoding alone and ``classify`` alone
+are reported too, and, on the same decoded frames, the old measure (each
+frame's fastest of ``--repeat`` calls to ``classify``).
 """
 
 from __future__ import annotations
@@ -42,7 +55,12 @@ import copy
 import hashlib
 import json
 import logging
+import os
+import subprocess
+import sys
+import tempfile
 import time
+import urllib.request
 from pathlib import Path
 
 import cv2
@@ -197,6 +215,95 @@ def sift_sweep(frames: list[np.ndarray], repeat: int, contrast: float = 0.01) ->
     return rows
 
 
+def stream_jpegs(images: Path, image_range: str, n: int, every: int = 10) -> list[bytes]:
+    """``n`` distinct 640x360 JPEG frames from the emulator's camera server along fig12a's course."""
+    from amos.control import Controller, Walk
+    from amos.gait import load_gait_table
+    from amos.mboard import MBoardLink
+    from hil.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "hil" / "scenarios" / "fig12a.toml")
+    with tempfile.TemporaryDirectory() as work:
+        course = Path(work) / "course.toml"
+        course.write_text(scenario.course_toml(), encoding="utf-8")
+        emulator = subprocess.Popen(
+            [sys.executable, "-m", "emulator", "--link", f"{work}/tty", "--mode", "lockstep", "--no-wire-time",
+             "--course", str(course), "--camera-port", "0", "--images", str(images), "--image-range", image_range,
+             "--camera-size", "%dx%d" % CAMERA, "--image-step-m", "0.02"],
+            stdout=subprocess.PIPE, text=True)
+        try:
+            lines = {}
+            while (line := emulator.stdout.readline().strip()) != "ready":
+                if not line:
+                    raise SystemExit(f"the emulator did not start (exit {emulator.wait()})")
+                key, _, value = line.partition(" ")
+                lines[key] = value
+            controller = Controller(c=load_gait_table(None).default_c, walk=Walk.FORWARD)
+            frames: dict[bytes, None] = {}  # insertion-ordered set
+            with MBoardLink(lines["link"], lockstep=True) as link:
+                step = 0
+                while len(frames) < n and step < 200 * n:
+                    if step % every == 0:
+                        with urllib.request.urlopen(lines["snapshot"], timeout=30) as reply:
+                            frames.setdefault(reply.read())
+                    link.exchange(controller.step().commands)
+                    step += 1
+            log.info("%d distinct frames in %d control steps", len(frames), step)
+            return list(frames)
+        finally:
+            emulator.terminate()
+            emulator.wait(30)
+
+
+def stream_rate(model: TerrainClassifier, jpegs: list[bytes], repeat: int) -> dict:
+    """Per-frame decode + classify, each frame once (after one warm-up call); medians in ms, wall and thread CPU.
+
+    "best of repeat" is the old measure on the same decoded frames: each frame's fastest of ``repeat`` classify calls.
+    """
+    decode = lambda buf: cv2.imdecode(np.frombuffer(buf, dtype=np.uint8), cv2.IMREAD_COLOR)  # noqa: E731
+    model.classify(decode(jpegs[0]))
+    times = {"decode+classify": ([], []), "decode": ([], []), "classify": ([], [])}
+    for buf in jpegs:
+        w0, c0 = time.perf_counter(), time.thread_time()
+        frame = decode(buf)
+        w1, c1 = time.perf_counter(), time.thread_time()
+        model.classify(frame)
+        w2, c2 = time.perf_counter(), time.thread_time()
+        for name, (w, c) in (("decode+classify", (w2 - w0, c2 - c0)), ("decode", (w1 - w0, c1 - c0)),
+                             ("classify", (w2 - w1, c2 - c1))):
+            times[name][0].append(w * 1000.0)
+            times[name][1].append(c * 1000.0)
+    best = [_best(model.classify, decode(buf), repeat) for buf in jpegs]
+    times[f"classify, best of {repeat}"] = ([w for w, _ in best], [c for _, c in best])
+    shape = decode(jpegs[0]).shape
+    out = {"frames": len(jpegs), "frame_shape": list(shape), "jpeg_kb_median": float(np.median([len(b) for b in jpegs])) / 1024}
+    for name, (wall, cpu) in times.items():
+        out[name] = {"wall_ms": float(np.median(wall)), "wall_p90_ms": float(np.percentile(wall, 90)),
+                     "cpu_ms": float(np.median(cpu)), "cpu_p90_ms": float(np.percentile(cpu, 90))}
+    return out
+
+
+def stream_main(args: argparse.Namespace) -> None:
+    from hil.runner_model import default_model, ensure_model
+
+    image_range = "0.8:1.0"  # fig12a's: the block the bench model was not trained on
+    model_path = args.model or ensure_model(default_model(args.data), args.data, image_range)
+    model = TerrainClassifier.load(model_path)
+    jpegs = stream_jpegs(args.data, image_range, args.frames)
+    with threadpool_limits(1):
+        cv2.setNumThreads(1)
+        result = stream_rate(model, jpegs, args.repeat)
+    result["model"] = str(model_path)
+    result["load_average"] = list(os.getloadavg())
+    print(json.dumps({"stream": result}), flush=True)
+    print("\n| step | median wall ms | p90 wall ms | median CPU ms | p90 CPU ms | frames/s (median wall) |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for name in ("decode+classify", "decode", "classify", f"classify, best of {args.repeat}"):
+        r = result[name]
+        print(f"| {name} | {r['wall_ms']:.1f} | {r['wall_p90_ms']:.1f} | {r['cpu_ms']:.1f} | {r['cpu_p90_ms']:.1f} | "
+              f"{1000 / r['wall_ms']:.1f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data" / "terrain")
@@ -208,8 +315,14 @@ def main() -> None:
     parser.add_argument("--models", type=Path, default=None, help="keep and reuse trained models in this folder")
     parser.add_argument("--no-breakdown", dest="breakdown", action="store_false")
     parser.add_argument("--sift-sweep", action="store_true", help="only time OpenCV SIFT over its settings (no training)")
+    parser.add_argument("--stream", action="store_true",
+                        help="decode + classify distinct JPEG frames from the emulator's camera server (see above)")
+    parser.add_argument("--model", type=Path, default=None, help="--stream: model file (default: the bench's)")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.stream:
+        stream_main(args)
+        return
     if args.sift_sweep:
         folder = load_image_folder(args.data, verify=False)
         test = block_split(folder.labels, **SPLIT).test
