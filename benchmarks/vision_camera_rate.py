@@ -44,8 +44,10 @@ server (``/frame.jpg``, what the lockstep stack classifies). Each distinct
 frame is then decoded (``cv2.imdecode``) and classified once, on one thread,
 by the bench's model (or ``--model``): the rate is 1 / the median of those
 per-frame times, decoding included. Decoding alone and ``classify`` alone
-are reported too, and, on the same decoded frames, the old measure (each
-frame's fastest of ``--repeat`` calls to ``classify``).
+are reported too, and, under the same load with the same model, the old
+measure: each frame's fastest of ``--repeat`` calls to ``classify``, on the
+same decoded frames and on the old frames (``camera_view`` of photos evenly
+spaced over the same classes' held-out blocks: no JPEG, no motion blur).
 """
 
 from __future__ import annotations
@@ -255,7 +257,7 @@ def stream_jpegs(images: Path, image_range: str, n: int, every: int = 10) -> lis
             emulator.wait(30)
 
 
-def stream_rate(model: TerrainClassifier, jpegs: list[bytes], repeat: int) -> dict:
+def stream_rate(model: TerrainClassifier, jpegs: list[bytes], repeat: int, old: list[np.ndarray]) -> dict:
     """Per-frame decode + classify, each frame once (after one warm-up call); medians in ms, wall and thread CPU.
 
     "best of repeat" is the old measure on the same decoded frames: each frame's fastest of ``repeat`` classify calls.
@@ -275,6 +277,8 @@ def stream_rate(model: TerrainClassifier, jpegs: list[bytes], repeat: int) -> di
             times[name][1].append(c * 1000.0)
     best = [_best(model.classify, decode(buf), repeat) for buf in jpegs]
     times[f"classify, best of {repeat}"] = ([w for w, _ in best], [c for _, c in best])
+    best = [_best(model.classify, frame, repeat) for frame in old]
+    times[f"old frames: classify, best of {repeat}"] = ([w for w, _ in best], [c for _, c in best])
     shape = decode(jpegs[0]).shape
     out = {"frames": len(jpegs), "frame_shape": list(shape), "jpeg_kb_median": float(np.median([len(b) for b in jpegs])) / 1024}
     for name, (wall, cpu) in times.items():
@@ -290,15 +294,21 @@ def stream_main(args: argparse.Namespace) -> None:
     model_path = args.model or ensure_model(default_model(args.data), args.data, image_range)
     model = TerrainClassifier.load(model_path)
     jpegs = stream_jpegs(args.data, image_range, args.frames)
+    photos = []
+    for terrain in ("sand", "gravel", "floor"):  # fig12a's classes, their held-out blocks
+        files = sorted((args.data / terrain).iterdir())  # name order, as the emulator slices them
+        photos += files[int(0.8 * len(files)):]
+    old = [camera_view(read_image(photos[i])) for i in np.linspace(0, len(photos) - 1, args.frames).astype(int)]
     with threadpool_limits(1):
         cv2.setNumThreads(1)
-        result = stream_rate(model, jpegs, args.repeat)
+        result = stream_rate(model, jpegs, args.repeat, old)
     result["model"] = str(model_path)
     result["load_average"] = list(os.getloadavg())
     print(json.dumps({"stream": result}), flush=True)
     print("\n| step | median wall ms | p90 wall ms | median CPU ms | p90 CPU ms | frames/s (median wall) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
-    for name in ("decode+classify", "decode", "classify", f"classify, best of {args.repeat}"):
+    for name in ("decode+classify", "decode", "classify", f"classify, best of {args.repeat}",
+                 f"old frames: classify, best of {args.repeat}"):
         r = result[name]
         print(f"| {name} | {r['wall_ms']:.1f} | {r['wall_p90_ms']:.1f} | {r['cpu_ms']:.1f} | {r['cpu_p90_ms']:.1f} | "
               f"{1000 / r['wall_ms']:.1f} |")
