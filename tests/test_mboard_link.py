@@ -217,7 +217,8 @@ def test_the_emulator_writes_the_notices_the_link_reads():
     assert (lockstep_notice(0.3), lockstep_notice(0.05), lockstep_notice(None)) == (LATE_300, LATE_50, NO_REPLY)
 
 
-@pytest.mark.parametrize("notice, detail", [(NO_REPLY, "will not reply"), (LATE_300, "300 ms late")])
+@pytest.mark.parametrize("notice, detail", [(NO_REPLY, "will not reply"), (LATE_300, "300 ms late")],
+                         ids=["no-reply", "late"])
 def test_lockstep_notice_beyond_the_timeout_is_a_timeout_at_once(pty_board, notice, detail):
     board, path = pty_board([notice + REPLY if notice == LATE_300 else notice, REPLY2])
     with MBoardLink(path, timeout=0.2, lockstep=True) as link:
@@ -238,6 +239,10 @@ def test_lockstep_notice_within_the_timeout_is_a_reply(pty_board):
     board, path = pty_board([LATE_50 + REPLY])
     with MBoardLink(path, timeout=0.04, lockstep=True) as link:  # the same lateness against a shorter timeout
         with pytest.raises(LinkTimeout, match="50 ms late"):
+            link.read_sensors()
+    board, path = pty_board([NO_REPLY])
+    with MBoardLink(path, timeout=0.2) as link:  # a real-time link honours a notice too
+        with pytest.raises(LinkTimeout, match="will not reply"):
             link.read_sensors()
 
 

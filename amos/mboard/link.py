@@ -20,6 +20,8 @@ lockstep notice that the reply is late by so many ms of simulated time (the
 reply follows) or will not come; a notice at or beyond ``timeout`` is a
 LinkTimeout, as the same lateness is in real time. The line itself is given
 LOCKSTEP_WAIT_S, which no loaded host reaches: only a stopped board is that quiet.
+A notice is honoured on a real-time link too (a real-time stack against a
+lockstep emulator); a real board never sends one.
 """
 
 from __future__ import annotations
@@ -206,13 +208,13 @@ class MBoardLink:
 
     def _await_reply(self) -> SensorReading | None:
         """The reply to the request just sent; None if it was bad or cut short."""
-        deadline = time.monotonic() + self._timeout
+        deadline = None if self._lockstep else time.monotonic() + self._timeout
         resyncs_before = self._decoder.counters.resyncs
         received = 0
         while True:
             needed = self._decoder.bytes_needed
             data = self._read(needed)
-            if self._lockstep and received == 0 and data.startswith(NOTICE_PREFIX):
+            if received == 0 and data.startswith(NOTICE_PREFIX):  # never a reply: it does not end in 0x00
                 self._on_notice(data)
                 continue  # late, but within the timeout: the reply follows
             received += len(data)
@@ -234,7 +236,7 @@ class MBoardLink:
                 return None
             if self._lockstep and received >= REPLY_LEN:  # the board's whole answer, and no reply in it
                 return None
-            if not self._lockstep and time.monotonic() > deadline:
+            if deadline is not None and time.monotonic() > deadline:
                 return None
 
     def _on_notice(self, notice: bytes) -> None:
