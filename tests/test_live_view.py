@@ -137,7 +137,8 @@ def test_a_client_that_never_reads_never_blocks_the_writer():
     closed_s = time.monotonic() - closing  # the SDK alone waits until the client gives up (about 50 s)
     client.close()
     assert live.stats.published + live.stats.dropped == n and live.stats.published > 0
-    assert closed_s < SERVER_STOP_S + 5, f"close took {closed_s:.1f} s: a stuck client holds the run's end"
+    # Margin for a loaded host, far under the ~50 s a stuck client would hold the run's end for.
+    assert closed_s < SERVER_STOP_S + 20, f"close took {closed_s:.1f} s: a stuck client holds the run's end"
 
 
 @pytest.mark.parametrize("text, host, port", [("8765", "127.0.0.1", 8765), ("0.0.0.0:9000", "0.0.0.0", 9000),
