@@ -98,6 +98,12 @@ class VisionWorker:
         self._results: queue.SimpleQueue[VisionResult] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="vision-worker", daemon=True)
+        #: What the worker waits for now: "camera", "classifier" or None (between frames).
+        self.stage: str | None = None
+
+    @property
+    def camera_description(self) -> str:
+        return self._camera.description
 
     def start(self) -> None:
         self._thread.start()
@@ -161,7 +167,9 @@ class VisionWorker:
     def _one_frame(self, step: int | None, log_time: int) -> VisionResult:
         index = -1
         try:
+            self.stage = "camera"
             frame = self._camera.read()
+            self.stage = None
             if frame is None:
                 return VisionResult(-1, step, log_time, time.perf_counter(), ended=True)
             index = frame.index
@@ -169,11 +177,14 @@ class VisionWorker:
                 self._on_frame(frame, log_time)
             if self._classifier is None:
                 return VisionResult(index, step, log_time, time.perf_counter())
+            self.stage = "classifier"
             classification = self._classifier.classify(frame.image)
         except Exception as exc:  # any failure of camera or classifier: report, keep the gait
+            self.stage = None
             log.warning("vision failed on frame %d: %s: %s", index, type(exc).__name__, exc)
             error = f"{type(exc).__name__}: {exc}"
             return VisionResult(index, step, log_time, time.perf_counter(), error=error, kind=error_kind(exc))
+        self.stage = None
         return VisionResult(index, step, log_time, time.perf_counter(), classification)
 
 

@@ -7,7 +7,13 @@ be written, e.g. the disk is full (the legs stand, the file so far stays
 readable; the reason is on stderr); 128 + N stopped by signal N: 130 SIGINT
 (Ctrl-C), 143 SIGTERM, 129 SIGHUP, 131 SIGQUIT — the loop stops cleanly,
 sends the standing posture and closes the capture; a second signal does not
-cut that short.
+cut that short. A signal during start-up (a gait table, model, port or
+camera that does not answer) ends the process at once with one line and the
+same 128 + N: nothing was sent to the board yet.
+
+The stack stops as on SIGTERM when the process that started it exits, however
+it died (amos.runtime.supervision): nothing drives the robot once its
+supervisor is gone.
 """
 
 from __future__ import annotations
@@ -62,9 +68,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from amos.control import Walk
-    from amos.runtime.config import EXIT_CAPTURE_FAILED, EXIT_SAFETY_STOP, RunConfig
+    from amos.runtime.config import EXIT_CAPTURE_FAILED, EXIT_SAFETY_STOP, EXIT_SIGNAL_BASE, RunConfig
     from amos.runtime.loop import run_stack
-    from amos.runtime.signals import stop_on_signals
+    from amos.runtime.signals import StartupInterrupted, stop_on_signals
+    from amos.runtime.supervision import supervised
 
     config = RunConfig(
         port=args.port,
@@ -85,8 +92,14 @@ def _run(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         live=args.live,
     )
-    with stop_on_signals() as stop:
-        summary = run_stack(config, stop=stop)
+    if args.live is not None and (warning := live_exposure_warning(args.live)) is not None:
+        print(f"amos: warning: {warning}", file=sys.stderr)
+    try:
+        with stop_on_signals() as stop, supervised(stop):
+            summary = run_stack(config, stop=stop)
+    except StartupInterrupted as exc:
+        print(f"amos: {exc}", file=sys.stderr)
+        return EXIT_SIGNAL_BASE + exc.signum
     if args.json:
         print(json.dumps(summary.to_dict(), indent=2))
     else:
@@ -98,3 +111,14 @@ def _run(args: argparse.Namespace) -> int:
     if summary.exit_code in (EXIT_SAFETY_STOP, EXIT_CAPTURE_FAILED):
         print(f"amos: {summary.stop_reason}", file=sys.stderr)
     return summary.exit_code
+
+
+def live_exposure_warning(text: str) -> str | None:
+    """The warning for a ``--live`` address other machines can reach, None for a loopback one."""
+    from amos.capture.live import parse_live_address
+
+    address = parse_live_address(text)
+    if address.loopback:
+        return None
+    return (f"--live {text} serves the camera, classifications, gait decisions, motor commands and link bytes "
+            f"to anyone who can reach port {address.port} of this machine ({address}), not only to this machine")

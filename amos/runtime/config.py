@@ -105,6 +105,9 @@ class RunSummary:
     (exit code or signal, stderr tail); classifier_restarts: restarts that worked.
     capture_error: why the capture could not be written, None if it could.
     live: the live view's ``LiveStats`` (messages published, dropped), None without ``--live``.
+    camera_losses, camera_recoveries: times a live camera was lost and came back
+    (amos.camera.RecoveringCamera); vision_gap_s: the longest log time without a
+    good vision result (a frame read, and classified with a model), None without a camera.
     gait_switches: ``GaitDecision.to_dict()`` plus "step", in order.
     timing: real-time loop timing (``TimingStats.to_dict()``), None in lockstep.
     log_duration_s: steps × 0.0372 s in lockstep, the loop's wall time in real
@@ -138,6 +141,9 @@ class RunSummary:
     classifier_deaths: tuple[str, ...] = ()
     capture_error: str | None = None
     live: dict[str, int] | None = None
+    camera_losses: int = 0
+    camera_recoveries: int = 0
+    vision_gap_s: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out = dict(self.__dict__)

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import amos
-from amos.camera import open_camera
+from amos.camera import open_recovering
 from amos.capture import CaptureError, CaptureLogHandler, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
 from amos.capture.live import LiveView, parse_live_address
 from amos.control import CONTROL_PERIOD_S, Controller
@@ -60,7 +60,7 @@ from amos.runtime.sched import (
     loop_scheduling,
     move_off_loop_core,
 )
-from amos.runtime.signals import signal_of
+from amos.runtime.signals import loop_running, signal_of
 from amos.runtime.vision_feed import VisionFeed
 
 log = logging.getLogger(__name__)
@@ -226,7 +226,7 @@ def stand(parts: RunParts, steps: int) -> None:
 def _start_vision(parts: RunParts, classifier: Classifier | None, tuning: LoopTuning) -> VisionWorker:
     clock, rec = parts.clock, parts.rec
     worker = VisionWorker(
-        open_camera(parts.config.camera),
+        open_recovering(parts.config.camera),
         classifier,
         free_running=not clock.lockstep,
         log_time_ns=lambda: clock.log_time_ns(rec.step),
@@ -274,6 +274,9 @@ def _summary(parts: RunParts, stop: Stop, steps: int, times: tuple[float, float]
         classifier_deaths=tuple(getattr(classifier, "deaths", ())),
         capture_error=str(parts.rec.failed) if parts.rec.failed is not None else None,
         live=dataclasses.asdict(parts.rec.live.stats) if parts.rec.live is not None else None,
+        camera_losses=tally.camera_losses,
+        camera_recoveries=tally.camera_recoveries,
+        vision_gap_s=parts.vision.vision_gap_s(parts.rec.t_ns) if config.camera is not None else None,
     )
 
 
@@ -337,6 +340,7 @@ def run_stack(
             parts.rec.event("run", "warning", problem)
         if config.camera is not None:
             stack.callback(_start_vision(parts, classifier, tuning).stop)
+        loop_running(stop)  # a signal from now on stops the loop (standing posture), no longer start-up
         loop_started = time.perf_counter()
         steps = 0
         try:

@@ -4,6 +4,12 @@ Real time: every result that is ready is taken, the loop never waits.
 Lockstep: one frame is asked for every ``frame_every`` steps and waited for
 (at most ``classifier_timeout_s``). Errors and dropped frames keep the last
 gait; they are counted by kind and reported as events, never raised.
+
+A lost camera (amos.camera.RecoveringCamera reopens it) is one "camera"
+event when it goes and one when it is back; the reads that fail while it is
+away are only counted. The longest stretch of log time without a good
+result (a frame read and, with a classifier, classified) is the run's
+vision gap (``vision_gap_s``).
 """
 
 from __future__ import annotations
@@ -33,6 +39,11 @@ class VisionTally:
     camera_ended: bool = False
     pending: bool = False
     silent: bool = False
+    camera_losses: int = 0
+    camera_recoveries: int = 0
+    lost_at_ns: int | None = None
+    last_good_ns: int | None = None
+    max_gap_ns: int = 0
 
 
 class VisionFeed:
@@ -57,6 +68,8 @@ class VisionFeed:
             return
         results = self.worker.poll()
         tally = self.tally
+        if tally.last_good_ns is None:  # the gap counts from the loop's first step
+            tally.last_good_ns = self.rec.t_ns
         if self.lockstep:
             if results:
                 tally.pending = False
@@ -74,8 +87,19 @@ class VisionFeed:
         waited = time.perf_counter() - tally.last_result
         if not tally.silent and not tally.camera_ended and waited > self.timeout_s:
             tally.silent = True
+            if self.worker is not None and self.worker.stage == "camera":
+                camera = self.worker.camera_description
+                tally.problem = f"{camera} gave no frame for {waited:.1f} s"
+                self.rec.event("camera", "warning", f"{camera} silent for {waited:.1f} s; {self.keeping()}")
+                return
             tally.problem = f"no classification for {waited:.1f} s"
             self.rec.event("vision", "warning", f"classifier silent for {waited:.1f} s; {self.keeping()}")
+
+    def vision_gap_s(self, end_ns: int) -> float:
+        """The longest log time without a good result, from the loop's first step up to ``end_ns``."""
+        tally = self.tally
+        last = tally.last_good_ns if tally.last_good_ns is not None else end_ns
+        return max(tally.max_gap_ns, end_ns - last) / 1e9
 
     def take(self, result: VisionResult) -> None:
         tally = self.tally
@@ -90,12 +114,32 @@ class VisionFeed:
         tally.frames = max(tally.frames, result.frame + 1)
         if result.error is not None:
             tally.errors += 1
-            tally.problem = result.error
             tally.dropped[result.kind or "classifier error"] += 1
+            if result.kind == "camera down":  # counted; the loss was the event
+                return
+            tally.problem = result.error
+            if result.kind == "camera lost":
+                tally.camera_losses += 1
+                tally.lost_at_ns = result.log_time_ns
+                self.rec.event("camera", "warning", f"{result.error}; {self.keeping()}")
+                return
             self.rec.event("vision", "warning", f"frame {result.frame}: {result.error}; {self.keeping()}")
             return
+        self._good(result)
         if result.classification is not None:
             self._classified(result)
+
+    def _good(self, result: VisionResult) -> None:
+        """A frame read (and classified, with a classifier): the vision gap closes, a lost camera is back."""
+        tally = self.tally
+        tally.max_gap_ns = max(tally.max_gap_ns, result.log_time_ns - tally.last_good_ns)
+        tally.last_good_ns = result.log_time_ns
+        if tally.lost_at_ns is not None:
+            away_s = (result.log_time_ns - tally.lost_at_ns) / 1e9
+            tally.lost_at_ns = None
+            tally.camera_recoveries += 1
+            camera = self.worker.camera_description if self.worker is not None else "the camera"
+            self.rec.event("camera", "info", f"{camera} back after {away_s:.1f} s; vision resumes")
 
     def _classified(self, result: VisionResult) -> None:
         cls = result.classification
