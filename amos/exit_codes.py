@@ -49,6 +49,9 @@ HIL_EXIT_CODES: dict[int, str] = {
     EXIT_USAGE: EXIT_CODES[EXIT_USAGE],
     EXIT_SKIPPED: "skipped (run on a port: the scenario needs the emulator; the reason is on stderr)",
     EXIT_INTERRUPTED: EXIT_CODES[EXIT_INTERRUPTED] + " (run: the robot stopped and stands; not a failure)",
+    129: "stopped by SIGHUP (128 + N for signal N), handled as Ctrl-C: the robot stopped and stands",
+    131: "stopped by SIGQUIT, as Ctrl-C",
+    143: "stopped by SIGTERM, as Ctrl-C",
     EXIT_BROKEN_PIPE: EXIT_CODES[EXIT_BROKEN_PIPE],
 }
 

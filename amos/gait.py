@@ -20,6 +20,7 @@ from types import MappingProxyType
 from typing import Any, Mapping, Protocol
 
 from amos.errors import AmosError
+from amos.toml_bounds import TomlBoundsError, check_toml, read_toml_text
 
 log = logging.getLogger(__name__)
 
@@ -109,11 +110,16 @@ def load_gait_table(path: str | Path | None = None) -> GaitTable:
     else:
         source = str(path)
         try:
-            text = Path(path).read_text(encoding="utf-8")
+            text = read_toml_text(path)
         except (OSError, UnicodeDecodeError) as exc:
             raise GaitTableError(f"cannot read gait table {source}: {exc}") from exc
+        except TomlBoundsError as exc:
+            raise GaitTableError(f"gait table {source}: {exc}") from None
     try:
+        check_toml(text)
         data = tomllib.loads(text)
+    except TomlBoundsError as exc:
+        raise GaitTableError(f"gait table {source}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise GaitTableError(f"gait table {source} is not valid TOML: {exc}") from exc
     return parse_gait_table(data, source)

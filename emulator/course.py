@@ -13,6 +13,7 @@ ignored here.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,8 +117,30 @@ class Course:
         return self.segments[self.index_at(x_m)]
 
 
+#: Largest course text parsed: a course of every terrain is a few hundred bytes.
+MAX_COURSE_CHARS = 1024 * 1024
+#: Deepest nesting of arrays and inline tables parsed (``[[segment]]`` is two); tomllib recurses on each level.
+MAX_COURSE_DEPTH = 32
+#: Strings and comments, whose brackets nest nothing.
+_NOT_STRUCTURE = re.compile(r'"""(?:\\.|[^\\])*?"""' r"|'''.*?'''" r'|"(?:\\.|[^"\\\n])*"' r"|'[^'\n]*'" r"|#[^\n]*",
+                            re.DOTALL)
+
+
+def check_course_bounds(text: str, source: str) -> None:
+    """CourseError, one line naming ``source``, when the text is too long or nests too deep to parse."""
+    if len(text) > MAX_COURSE_CHARS:
+        raise CourseError(f"{source}: larger than {MAX_COURSE_CHARS} characters: not a course file")
+    depth = deepest = 0
+    for char in re.findall(r"[\[\]{}]", _NOT_STRUCTURE.sub("", text)):
+        depth += 1 if char in "[{" else -1
+        deepest = max(deepest, depth)
+    if deepest > MAX_COURSE_DEPTH:
+        raise CourseError(f"{source}: nests {deepest} levels deep, more than the {MAX_COURSE_DEPTH} a course needs")
+
+
 def parse_course(text: str, source: str = "<course>") -> Course:
-    """A Course from TOML text; `source` names it in error messages."""
+    """A Course from TOML text, its size and nesting bounded first; `source` names it in error messages."""
+    check_course_bounds(text, source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -146,7 +169,8 @@ def load_course(path: str | Path) -> Course:
     """Read a course TOML file (see the module docstring for the format)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as stream:
+            text = stream.read(MAX_COURSE_CHARS * 4 + 1).decode("utf-8")  # UTF-8: at most 4 bytes a character
     except (OSError, UnicodeDecodeError) as exc:
         raise CourseError(f"cannot read course file {path}: {exc}") from None
     return parse_course(text, str(path))

@@ -7,8 +7,12 @@ another: one robot walks one course at a time, standing between them.
 
 Each run's table (or JSON) and its stderr are printed when it ends, then a
 summary. Exit code: 1 if any run failed or could not run, else 130 if one was
-interrupted, else 5 if every run was skipped, else 0. Ctrl-C stops the runs
-in progress (each robot stands) and starts no more.
+interrupted, else 5 if every run was skipped, else 0. Ctrl-C (or SIGTERM,
+SIGHUP, SIGQUIT: hil.cli) stops the runs in progress (each robot stands) and
+starts no more. Each run's output is kept in ``<runs>/batch-<time>/`` (its
+stdout, its stderr), files that outlive the batch: if the batch itself is
+killed, its runs get SIGTERM (their parent-death signal), stop as
+interrupted and still write their verdicts there.
 """
 
 from __future__ import annotations
@@ -18,14 +22,19 @@ import json
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from amos.exit_codes import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, EXIT_SKIPPED
+from amos.exit_codes import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, EXIT_SIGNAL_BASE, EXIT_SKIPPED
+from amos.runtime.supervision import parent_death_preexec
+from hil.runner import safe_file_name
 from hil.runner_processes import RunnerError
+
+#: A run stopped by Ctrl-C, SIGTERM, SIGHUP or SIGQUIT (128 + N): interrupted, the robot stands.
+INTERRUPTED_CODES = frozenset(EXIT_SIGNAL_BASE + s for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP,
+                                                             signal.SIGQUIT))
 
 #: Seconds between looks at the running children.
 POLL_S = 0.2
@@ -43,12 +52,13 @@ class Job:
     started: float = 0.0
     wall_s: float = 0.0
 
-    def start(self, own_session: bool) -> None:
-        """Start the run, its stdout and stderr into temporary files (no pipe to fill)."""
-        self.out = tempfile.TemporaryFile("w+", encoding="utf-8")  # noqa: SIM115 - closed in output()
-        self.err = tempfile.TemporaryFile("w+", encoding="utf-8")  # noqa: SIM115
+    def start(self, own_session: bool, stem: Path) -> None:
+        """Start the run, its stdout and stderr into ``<stem>.out`` and ``<stem>.err`` (no pipe to fill)."""
+        self.out = open(stem.with_suffix(".out"), "w+", encoding="utf-8")  # noqa: SIM115 - closed in output()
+        self.err = open(stem.with_suffix(".err"), "w+", encoding="utf-8")  # noqa: SIM115
         self.started = time.perf_counter()
-        self.proc = subprocess.Popen(self.cmd, stdout=self.out, stderr=self.err, start_new_session=own_session)
+        self.proc = subprocess.Popen(self.cmd, stdout=self.out, stderr=self.err, start_new_session=own_session,
+                                     preexec_fn=parent_death_preexec())
 
     def finished(self) -> bool:
         done = self.proc is not None and self.proc.poll() is not None
@@ -96,6 +106,8 @@ def run_batch(args: argparse.Namespace) -> int:
     check_batch(args)
     own_session = args.jobs > 1  # parallel runs get Ctrl-C from here, once; a lone run from the terminal
     queue = [Job(s, child_command(args, s)) for s in args.scenario]
+    outputs = _outputs_dir(Path(args.runs))
+    stems = {id(job): outputs / f"{i:02d}-{safe_file_name(job.scenario.stem)}" for i, job in enumerate(queue)}
     running: list[Job] = []
     results: list[tuple[Job, int, str]] = []
     stopping = False
@@ -104,7 +116,7 @@ def run_batch(args: argparse.Namespace) -> int:
         try:
             while queue and not stopping and len(running) < args.jobs:
                 job = queue.pop(0)
-                job.start(own_session)
+                job.start(own_session, stems[id(job)])
                 running.append(job)
             for job in [j for j in running if j.finished()]:
                 running.remove(job)
@@ -114,10 +126,12 @@ def run_batch(args: argparse.Namespace) -> int:
                       file=sys.stderr)
                 queue.clear()
             time.sleep(POLL_S)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             stopping = True
+            # A lone run shares the terminal, which gave it Ctrl-C itself; a signal sent to the batch did not reach it.
+            forward = own_session or getattr(exc, "signum", signal.SIGINT) != signal.SIGINT
             for job in running:
-                if own_session and job.proc.poll() is None:
+                if forward and job.proc.poll() is None:
                     job.proc.send_signal(signal.SIGINT)
     order = {s: i for i, s in enumerate(args.scenario)}
     results.sort(key=lambda r: order[r[0].scenario])
@@ -125,7 +139,23 @@ def run_batch(args: argparse.Namespace) -> int:
         print(json.dumps([json.loads(text) for _, _, text in results], indent=2))
     else:
         print(_summary(results, args.jobs, time.perf_counter() - t0))
+    print(f"amos-hil: each run's output is kept in {outputs}", file=sys.stderr)
     return batch_exit_code([code for _, code, _ in results])
+
+
+def _outputs_dir(runs: Path) -> Path:
+    """A new ``<runs>/batch-<time>`` folder for the runs' outputs."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for k in range(100):
+        path = runs / (f"batch-{stamp}" + (f"-{k}" if k else ""))
+        try:
+            path.mkdir(parents=True)
+            return path
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise RunnerError(f"--runs {runs}: cannot create the batch's folder: {exc.strerror or exc}") from None
+    raise RunnerError(f"cannot create a batch folder under {runs}")
 
 
 def _report(job: Job, as_json: bool) -> str:
@@ -147,8 +177,9 @@ def _report(job: Job, as_json: bool) -> str:
 
 def verdict(code: int) -> str:
     """One word for a run's exit code."""
-    return {EXIT_OK: "passed", EXIT_ERROR: "failed", EXIT_SKIPPED: "skipped",
-            EXIT_INTERRUPTED: "interrupted"}.get(code, f"error (exit {code})")
+    if code in INTERRUPTED_CODES:
+        return "interrupted"
+    return {EXIT_OK: "passed", EXIT_ERROR: "failed", EXIT_SKIPPED: "skipped"}.get(code, f"error (exit {code})")
 
 
 def _summary(results: list[tuple[Job, int, str]], jobs: int, wall_s: float) -> str:
@@ -164,9 +195,9 @@ def _summary(results: list[tuple[Job, int, str]], jobs: int, wall_s: float) -> s
 
 def batch_exit_code(codes: list[int]) -> int:
     """1 if any run failed or errored, else 130 if one was interrupted, else 5 if all were skipped, else 0."""
-    if any(code not in (EXIT_OK, EXIT_SKIPPED, EXIT_INTERRUPTED) for code in codes):
+    if any(code not in (EXIT_OK, EXIT_SKIPPED) and code not in INTERRUPTED_CODES for code in codes):
         return EXIT_ERROR
-    if EXIT_INTERRUPTED in codes:
+    if any(code in INTERRUPTED_CODES for code in codes):
         return EXIT_INTERRUPTED
     if codes and all(code == EXIT_SKIPPED for code in codes):
         return EXIT_SKIPPED

@@ -1,5 +1,12 @@
 """The bench's child processes: the emulator on a pty, the stack (`python -m amos run`), one-shot tools.
 
+No child outlives the bench, however the bench dies: each is started with a
+parent-death signal (SIGTERM, amos.runtime.supervision), and the stack also
+watches its parent itself, so a SIGKILLed bench still leaves the robot
+standing (the stack treats the signal as any stop: standing posture, capture
+closed). Any exception while the stack runs (Ctrl-C, SIGTERM, pytest-timeout's
+failure) stops the stack and waits for it to stand before it goes on.
+
 Real-time runs start the emulator under SCHED_FIFO at a lower priority than
 the stack's loop (a real board answers on time whatever the PC does); where
 that is not permitted it runs with normal scheduling and a warning is logged.
@@ -17,6 +24,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from amos.runtime.supervision import PARENT_ENV, parent_death_preexec
 from hil.errors import HilError
 from hil.runner_logs import EMULATOR_LOG_FILE
 from hil.scenario import Scenario
@@ -47,7 +55,8 @@ class RunnerError(HilError):
 
 def run_tool(cmd: Sequence[str], what: str, timeout: float = 3600) -> subprocess.CompletedProcess:
     log.info("running %s", " ".join(map(str, cmd)))
-    proc = subprocess.run(list(map(str, cmd)), capture_output=True, text=True, timeout=timeout)
+    proc = subprocess.run(list(map(str, cmd)), capture_output=True, text=True, timeout=timeout,
+                          preexec_fn=parent_death_preexec())
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
         raise RunnerError(f"{what} failed (exit {proc.returncode}): {tail}")
@@ -84,7 +93,8 @@ class Emulator:
     def start(self) -> dict[str, str]:
         self._err = open(self.stderr_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=self._err, text=True,
-                                     preexec_fn=_fifo(self.rt_priority) if self.rt_priority else None)
+                                     preexec_fn=parent_death_preexec(
+                                         then=_fifo(self.rt_priority) if self.rt_priority else None))
         if self.rt_priority and os.sched_getscheduler(self.proc.pid) != os.SCHED_FIFO:
             log.warning("the emulator runs with normal scheduling (SCHED_FIFO %d not permitted): "
                         "its replies may come late and count as loop jitter", self.rt_priority)
@@ -138,21 +148,35 @@ def _fifo(priority: int):
 def run_stack_process(args: Sequence[str], timeout: float, until: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Run `python -m amos run ... --json` and return its summary.
 
-    Ctrl-C while it runs reaches the stack as SIGINT (from the terminal, or
-    passed on here): it stops cleanly, sends the standing posture and ends
-    with exit 130, whose summary is returned like any other ("interrupted").
-    until: polled every UNTIL_POLL_S while the stack runs; once it returns
-    True the stack is stopped the same way.
+    Ctrl-C (or a signal hil.cli turns into it) while it runs reaches the
+    stack as SIGINT (from the terminal, or passed on here): it stops cleanly,
+    sends the standing posture and ends with exit 130, whose summary is
+    returned like any other ("interrupted"). Any other exception (a test's
+    timeout) stops the stack the same way and waits for it before it is
+    raised on. until: polled every UNTIL_POLL_S while the stack runs; once it
+    returns True the stack is stopped the same way.
     """
     cmd = [sys.executable, "-m", "amos", "run", *map(str, args), "--json"]
     log.info("stack: %s", " ".join(cmd))
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, PARENT_ENV: str(os.getpid())}, preexec_fn=parent_death_preexec())
+    try:
+        stdout, stderr = _wait_stack(proc, timeout, until)
+    except BaseException:
+        _stand_and_reap(proc)
+        raise
+    try:
+        return json.loads(stdout)
+    except json.JSONDecodeError:
+        raise RunnerError(_no_summary(proc.returncode, stderr, args)) from None
+
+
+def _wait_stack(proc: subprocess.Popen, timeout: float, until: Callable[[], bool] | None) -> tuple[str, str]:
     deadline = time.monotonic() + timeout
     while True:
         left = max(deadline - time.monotonic(), 0.0)
         try:
-            stdout, stderr = proc.communicate(timeout=left if until is None else min(left, UNTIL_POLL_S))
-            break
+            return proc.communicate(timeout=left if until is None else min(left, UNTIL_POLL_S))
         except KeyboardInterrupt:
             log.warning("interrupted: the stack stops and stands")
             deadline = _stop_stack(proc, deadline)
@@ -164,11 +188,32 @@ def run_stack_process(args: Sequence[str], timeout: float, until: Callable[[], b
             proc.kill()
             proc.communicate()
             raise RunnerError(f"the stack did not finish within {timeout:.0f} s") from None
-    try:
-        return json.loads(stdout)
-    except json.JSONDecodeError:
-        tail = (stderr.strip().splitlines() or ["(no output)"])[-1]
-        raise RunnerError(f"the stack failed (exit {proc.returncode}): {tail}") from None
+
+
+def _stand_and_reap(proc: subprocess.Popen) -> None:
+    """Stop a stack the bench is leaving (SIGINT: it stands), wait for it, kill it past STACK_STOP_S."""
+    if proc.poll() is None:
+        log.warning("the bench stops: the stack stops and stands")
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=STACK_STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+
+
+def _no_summary(code: int, stderr: str, args: Sequence[str]) -> str:
+    """Why a stack left no summary: its exit (a signal by name), its run folder, its last stderr line."""
+    tail = (stderr.strip().splitlines() or ["no output on stderr"])[-1]
+    how = f"was killed by {signal.Signals(-code).name}" if code < 0 and -code in signal.valid_signals() \
+        else f"failed (exit {code})"
+    args = list(map(str, args))
+    where = ""
+    if "--record" in args[:-1]:
+        record = Path(args[args.index("--record") + 1])
+        where = (f"; run folder {record.parent}, its capture so far {record} (amos-hil triage reads it)"
+                 if record.is_file() else f"; run folder {record.parent} (no capture)")
+    return f"the stack {how} without a summary{where}: {tail}"
 
 
 def _stop_stack(proc: subprocess.Popen, deadline: float) -> float:

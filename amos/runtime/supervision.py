@@ -25,7 +25,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +46,31 @@ def set_parent_death_signal(sig: int = signal.SIGTERM) -> bool:
         return libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False
+
+
+def parent_death_preexec(sig: int = signal.SIGTERM, then: Callable[[], None] | None = None) -> Callable[[], None]:
+    """A Popen ``preexec_fn`` that gives the child ``sig`` when this process exits (Linux; else nothing).
+
+    The C library is loaded here, in the parent: between fork and exec the
+    child only calls prctl, and kills itself if this process is already gone
+    (the death signal only covers a parent that exits after prctl). ``then``
+    runs after it (e.g. the real-time policy).
+    """
+    parent = os.getpid()
+    prctl = None
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            prctl = ctypes.CDLL(None, use_errno=True).prctl
+
+    def apply() -> None:
+        if prctl is not None:
+            prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+        if os.getppid() != parent:
+            os.kill(os.getpid(), signal.SIGKILL)
+        if then is not None:
+            then()
+
+    return apply
 
 
 def expected_parent() -> int:
