@@ -471,6 +471,17 @@ def check_link_failures(ctx: _Context) -> Check | None:
     return Check("link failures", lo_f <= got <= hi_f, f"{got} failed exchange(s), bounds [{lo_f:g}, {hi_f:g}]")
 
 
+def check_vision_gap(ctx: _Context) -> Check | None:
+    """``[expect] max_vision_gap_s``: vision (a frame read, and classified) never lost for longer; none without a camera."""
+    gap = ctx.obs.summary.get("vision_gap_s")
+    if gap is None:
+        return None
+    limit = ctx.scenario.expect.max_vision_gap_s
+    problem = ctx.obs.summary.get("vision_problem")
+    why = f"; {problem}" if problem and gap > limit else ""
+    return Check("vision gap", gap <= limit, f"longest stretch without vision {gap:.1f} s, allowed {limit:g} s{why}")
+
+
 def check_stuck_legs(ctx: _Context) -> Check | None:
     expected = ctx.scenario.expect.stuck_legs
     if expected is None:
@@ -514,7 +525,7 @@ def evaluate(scenario: Scenario, obs: Observation, rule: GaitRule | None = None)
     checks = [
         check_exit(ctx, outcome), *transition_checks, check_switches(ctx), *segment_checks,
         check_distance(ctx), check_link_failures(ctx), check_stuck_legs(ctx),
-        check_loop_period(ctx, loop), check_loop_jitter(ctx, loop),
+        check_loop_period(ctx, loop), check_loop_jitter(ctx, loop), check_vision_gap(ctx),
     ]
     crossings = tuple(ctx.seg_start[1:-1]) if ctx.seg_start is not None else ()
     return Evaluation(tuple(c for c in checks if c is not None), tuple(segments), tuple(transitions), loop,

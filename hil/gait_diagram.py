@@ -19,6 +19,8 @@ from hil.analysis import LEG_NAMES, UNKNOWN, Cycle
 
 GAIT_COLOURS = {"tripod": "tab:green", "tetrapod": "tab:orange", "wave": "tab:blue", UNKNOWN: "tab:red"}
 _NO_CYCLE = "0.35"
+#: Longest title drawn (a scenario's description can be any length; matplotlib lays out every character).
+MAX_TITLE_CHARS = 160
 _ROWS = ("R0", "R1", "R2", "L0", "L1", "L2")
 
 
@@ -85,6 +87,7 @@ def plot_gait_diagram(
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, title="swing bars",
               title_fontsize=7)
     counts = dict(Counter(c.gait for c in cycles))
+    title = title if len(title) <= MAX_TITLE_CHARS else title[:MAX_TITLE_CHARS - 1] + "…"
     ax.set_title(f"{title}  ({len(cycles)} cycles {counts})" if title else f"{len(cycles)} cycles {counts}",
                  fontsize=9)
     fig.tight_layout()

@@ -50,9 +50,10 @@ def scenario_of(capture: Any, override: Path | None = None) -> Any:
     packaged = PACKAGED_SCENARIOS / f"{name}.toml"
     if name and packaged.is_file():
         return load_scenario(packaged)
+    which = f"none is packaged for {name!r}" if name else "no scenario name (metadata 'hil_scenario') to look one up by"
     raise TriageError(
-        f"{capture.path} holds no scenario (metadata 'scenario_toml') and none is packaged for "
-        f"{name!r}; pass the scenario file with --scenario FILE"
+        f"{capture.path} holds no scenario (metadata 'scenario_toml') and {which}; "
+        "pass the scenario file with --scenario FILE"
     )
 
 

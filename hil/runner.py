@@ -57,12 +57,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from amos.control import CONTROL_PERIOD_S
 from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
 from hil.assertions import Evaluation, evaluate
 from hil.errors import HilError
 from hil.runner_capture import BodyReached, merge_capture, observation_from, read_truth
 from hil.runner_logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
-from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
+from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, run_end_s, step_times_s
 from hil.paths import DATA_ENV, DEFAULT_RUNS
 from hil.runner_model import check_model, default_model, ensure_model, image_source
 from hil.runner_processes import (
@@ -175,9 +176,9 @@ class Rig:
     """How a run on a real port (or a hand-started emulator) is driven.
 
     clock: the stack's clock ("realtime" for a real robot; "lockstep" against
-    an emulator started with --mode lockstep). marks: a marks file (read when
-    the stack has finished, so a light-barrier log written during the run
-    works). operator: prompts and Enter presses (place the robot; without a
+    an emulator started with --mode lockstep). marks: a marks file (checked
+    before the walk if it is there, read when the stack has finished, so a
+    light-barrier log written during the run works). operator: prompts and Enter presses (place the robot; without a
     marks file, one Enter per boundary).
     """
 
@@ -189,13 +190,15 @@ class Rig:
     operator: Operator | None = None
 
     def marks_for(self, scenario: Scenario, capture: Any) -> list[Mark] | None:
+        """The run's marks; a mark after the run's end is refused (file) or not used (operator)."""
+        end_s = run_end_s(step_times_s(capture), CONTROL_PERIOD_S)
         if self.marks is not None:
             if not self.marks.is_file():
                 raise RunnerError(f"no marks file at {self.marks} when the run ended")
-            return read_marks_file(self.marks, scenario)
+            return read_marks_file(self.marks, scenario, end_s)
         if self.operator is not None:
             steps = capture.topic("/control/neurons")
-            return self.operator.marks(steps[0].log_time_ns if steps else 0)
+            return self.operator.marks(steps[0].log_time_ns if steps else 0, end_s)
         return None
 
 
@@ -247,7 +250,10 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
         raise RunnerError(f"the stack wrote no capture at {stack_mcap}")
     stack_capture = read_capture(stack_mcap)
     obs = observation_from(stack_capture, truth, summary)
-    marks = rig.marks_for(scenario, stack_capture) if rig is not None else None
+    try:
+        marks = rig.marks_for(scenario, stack_capture) if rig is not None else None
+    except RunnerError as exc:
+        raise RunnerError(f"{exc} (the run's capture is kept: {stack_mcap})") from None
     records: list[dict[str, Any]] = []
     if marks is not None:
         steps = mark_steps(marks, step_times_s(stack_capture))
@@ -312,6 +318,8 @@ def run_scenario(
         raise RunnerError("Enter presses are wall-clock times: with --clock lockstep give --marks FILE")
     if rig is not None and rig.camera is not None:
         check_model(rig.model, scenario)  # before anything starts
+    if marks is not None and marks.is_file():  # a file there now is checked before the walk, again after it
+        read_marks_file(marks, scenario, scenario.duration_s)
     t0 = time.perf_counter()
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)
@@ -367,6 +375,11 @@ def _main(args: argparse.Namespace) -> int:
         from hil.runner_batch import run_batch
 
         return run_batch(args)
+    if args.live is not None:
+        from amos.runtime.cli import live_exposure_warning
+
+        if (warning := live_exposure_warning(args.live)) is not None:
+            print(f"amos-hil: warning: {warning}", file=sys.stderr)
     interactive = args.operator if args.operator is not None else sys.stdin.isatty()
     operator = Operator(sys.stdin, sys.stderr) if args.port is not None and interactive else None
     try:

@@ -8,7 +8,10 @@ boundary, prompted with the next terrain's name) or from a file
 step, ``#`` comments; in lockstep: simulated seconds, step × 0.0372 s), for
 rehearsal and for rigs with a light barrier or a motion-capture log. One mark
 more than there are boundaries marks where the body left the last segment,
-so that its energy per metre can be measured too.
+so that its energy per metre can be measured too. A marks file is checked
+against the scenario before the walk starts (when it exists then) and again
+when the run ends; a mark after the run's end is refused (file) or not used
+(operator, said so), since it would stretch the last segment's metres.
 
 Marks are stored in the capture on ``/hil/marks`` (one message per mark), so
 replay and harvest read them from the capture alone.
@@ -59,8 +62,11 @@ def boundary_names(scenario: Scenario) -> list[tuple[float, str]]:
     return [*names, (scenario.length_m, "end")]
 
 
-def read_marks_file(path: Path, scenario: Scenario) -> list[Mark]:
-    """Marks from a file: one time in seconds per line, increasing, at most one per boundary and the end."""
+def read_marks_file(path: Path, scenario: Scenario, end_s: float | None = None) -> list[Mark]:
+    """Marks from a file: one time in seconds per line, increasing, at most one per boundary and the end.
+
+    end_s: when the run ended (seconds from its first step); a mark after it is refused.
+    """
     try:
         lines = Path(path).read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError) as exc:
@@ -76,12 +82,19 @@ def read_marks_file(path: Path, scenario: Scenario) -> list[Mark]:
             raise RunnerError(f"{path}:{n}: a mark is a time in seconds, got {text!r}") from None
         if not math.isfinite(t) or t < 0 or (times and t <= times[-1]):
             raise RunnerError(f"{path}:{n}: marks must be finite, ≥ 0 and increasing, got {text}")
+        if end_s is not None and t > end_s:
+            raise RunnerError(f"{path}:{n}: a mark at {t:g} s is after the run's end ({end_s:g} s)")
         times.append(t)
     limit = len(scenario.segments)
     if len(times) > limit:
         raise RunnerError(f"{path}: {len(times)} marks, but {scenario.name} has {limit - 1} boundaries "
                           "(and one mark more for the end of the last segment)")
     return [Mark(i, t, "file") for i, t in enumerate(times)]
+
+
+def run_end_s(times_s: np.ndarray, period_s: float) -> float:
+    """When the run ended, in seconds from its first step: the end of its last step."""
+    return float(times_s[-1]) + period_s if len(times_s) else 0.0
 
 
 def step_times_s(capture: Any) -> np.ndarray:
@@ -148,6 +161,13 @@ class Operator:
         self._thread = threading.Thread(target=prompt, name="operator-marks", daemon=True)
         self._thread.start()
 
-    def marks(self, t0_ns: int) -> list[Mark]:
-        """The Enter presses so far, in seconds from wall time t0_ns (the run's first step)."""
-        return [Mark(i, max((ns - t0_ns) / 1e9, 0.0), "operator") for i, ns in enumerate(self._presses)]
+    def marks(self, t0_ns: int, end_s: float | None = None) -> list[Mark]:
+        """The Enter presses so far, in seconds from wall time t0_ns (the run's first step).
+
+        end_s: when the run ended; presses after it are not used, and the operator is told so.
+        """
+        marks = [Mark(i, max((ns - t0_ns) / 1e9, 0.0), "operator") for i, ns in enumerate(self._presses)]
+        late = [m for m in marks if end_s is not None and m.t_s > end_s]
+        for m in late:
+            self.say(f"  mark {m.boundary + 1} at {m.t_s:.1f} s came after the run's end ({end_s:.1f} s): not used")
+        return marks[:len(marks) - len(late)]

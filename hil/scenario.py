@@ -39,6 +39,7 @@ A scenario is TOML::
     stuck_legs = ["R1"]              # optional: exactly these legs stop stepping after a fault
     adaptive_saving_min = 0.05       # optional (emulator): adaptive uses ≥ 5 % less energy per metre
                                      # over the course than the best fixed gait (hil.compare)
+    max_vision_gap_s = 5.0           # with a camera: longest run time without a classified frame
 
 A scenario with ``[faults]`` or a truth-only expectation (``min_distance_m``,
 ``stuck_legs``) requires the emulator whether it says so or not; on a real
@@ -58,6 +59,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from amos.gait import MAX_C
+from amos.toml_bounds import TomlBoundsError, check_toml, read_toml_text
 from amos.vision.groups import TERRAIN_GROUPS
 from emulator.course import MAX_SEGMENT_M
 from hil.analysis import GAITS, UNKNOWN
@@ -81,6 +83,7 @@ _CAMERA_KEYS = {"images", "image_range"}
 _EXPECT_KEYS = {
     "exit", "max_transition_cycles", "switches", "min_cycles", "min_distance_m",
     "loop_period_ms", "loop_jitter_p99_ms", "link_failures", "stuck_legs", "adaptive_saving_min",
+    "max_vision_gap_s",
 }
 _LEGS = ("R0", "R1", "R2", "L0", "L1", "L2")
 #: Upper bounds on values that reach timers, loops and the emulator: far above any real
@@ -131,6 +134,7 @@ class Expect:
     link_failures: tuple[float, float] | None = None
     stuck_legs: tuple[str, ...] | None = None
     adaptive_saving_min: float | None = None
+    max_vision_gap_s: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -298,6 +302,8 @@ def _expect(r: _Reader, table: Any) -> Expect:
         kw["loop_period_ms"] = r.bounds(t["loop_period_ms"], "expect.loop_period_ms")
     if "loop_jitter_p99_ms" in t:
         kw["loop_jitter_p99_ms"] = r.number(t["loop_jitter_p99_ms"], "expect.loop_jitter_p99_ms", low=0.0)
+    if "max_vision_gap_s" in t:
+        kw["max_vision_gap_s"] = r.number(t["max_vision_gap_s"], "expect.max_vision_gap_s", positive=True)
     if "link_failures" in t:
         kw["link_failures"] = r.bounds(t["link_failures"], "expect.link_failures")
     if "stuck_legs" in t:
