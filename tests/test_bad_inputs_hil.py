@@ -37,8 +37,16 @@ GOOD = FLOOR_SHORT.replace('"floor-short"', '"bad-inputs"')
 SEGMENT = '[[segment]]\nterrain = "floor"\nlength_m = 5.0\n'
 HEAD = 'duration_s = 4.0\n[camera]\nimages = "none"\n'
 
+#: 5000 levels of arrays, of inline tables (tomllib recurses on each); a file far larger than any of its kind.
+NESTED_ARRAYS = "x = " + "[" * 5000 + "]" * 5000 + "\n"
+NESTED_TABLES = "x = " + "{a = " * 5000 + "1" + "}" * 5000 + "\n"
+OVERSIZED = "# " + "x" * (2 * 1024 * 1024) + "\n"
+
 #: name → scenario text; each must be refused by `amos-hil run` with exit 1.
 BAD_SCENARIOS = {
+    "nested-arrays": NESTED_ARRAYS + GOOD,
+    "nested-inline-tables": NESTED_TABLES + GOOD,
+    "oversized": OVERSIZED + GOOD,
     "toml-syntax": "duration_s = = 4\n",
     "not-utf8": None,  # written as bytes below
     "no-segments": HEAD,
@@ -82,6 +90,8 @@ BAD_SCENARIOS = {
     "expect-timing-lockstep": GOOD + "[expect]\nloop_period_ms = [30.0, 40.0]\n",
 }
 BAD_COURSES = {
+    "nested-arrays": NESTED_ARRAYS + SEGMENT,
+    "oversized": OVERSIZED + SEGMENT,
     "toml-syntax": "[[segment]\n",
     "no-segments": "x = 1\n",
     "bad-terrain": '[[segment]]\nterrain = "lava"\nlength_m = 1.0\n',
@@ -92,6 +102,7 @@ BAD_COURSES = {
     "fault-rate-bad": '[[segment]]\nterrain = "floor"\nlength_m = 1.0\n[faults]\ndrop_rate = 7\n',
 }
 BAD_GAITS = {
+    "nested-inline-tables": NESTED_TABLES,
     "toml-syntax": "groups = {\n",
     "no-groups": 'default_group = "stiff"\n',
     "c-out-of-range": 'default_group = "stiff"\n[groups]\nstiff = 9.0\n[gaits]\ntripod = 9.0\n',
@@ -137,6 +148,8 @@ def _files(work: Path, capture: Path) -> None:
     for name, text in BAD_GAITS.items():
         (work / "gaits" / f"{name}.toml").write_text(text)
     (work / "good.toml").write_text(GOOD)
+    (work / "marks-after-end.txt").write_text("1.0\n1e300\n")  # the scenario runs 4 s
+    (work / "marks-decreasing.txt").write_text("2.0\n1.0\n")
     (work / "FILE").write_text("a file where a folder should be\n")
     data = capture.read_bytes()
     (work / "empty.mcap").write_bytes(b"")
@@ -179,6 +192,12 @@ def _cases() -> list[Case]:
         Case("run-missing-scenario", "hil", ("run", "nowhere.toml")),
         Case("run-live-bad", "hil", ("run", "good.toml", "--runs", "runs", "--live", "host:99999")),
         Case("run-clock-bad", "hil", ("run", "good.toml", "--clock", "fast"), EXIT_USAGE),
+        # marks are checked before the walk: refused before the port is opened, no run folder
+        Case("run-marks-after-end", "hil", ("run", "good.toml", "--port", "nowhere", "--no-operator",
+                                            "--marks", "marks-after-end.txt", "--runs", "runs")),
+        Case("run-marks-decreasing", "hil", ("run", "good.toml", "--port", "nowhere", "--no-operator",
+                                             "--marks", "marks-decreasing.txt", "--runs", "runs")),
+        Case("replay-scenario-nested", "hil", ("replay", "capture.mcap", "--scenario", "scn/nested-arrays.toml")),
         Case("replay-diagram-under-a-file", "hil", ("replay", "capture.mcap", "--diagram", "FILE/sub/gait.png")),
         Case("replay-scenario-bad", "hil", ("replay", "capture.mcap", "--scenario", "scn/toml-syntax.toml")),
         Case("triage-out-under-a-file", "hil", ("triage", "capture.mcap", "--out", "FILE/sub")),
