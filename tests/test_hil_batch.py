@@ -38,8 +38,12 @@ def test_two_scenarios_run_at_once_each_with_its_verdict(tmp_path: Path, capsys)
     assert [(e["passed"], e["exit_code"]) for e in entries] == [(False, 1), (True, 0)]
     assert entries[0]["failures"] == ["link failures: 0 failed exchange(s), bounds [1, 100]"]
     assert "amos-hil: expects-failures failed" in err
-    runs = sorted(p.name.rsplit("-", 2)[0] for p in (tmp_path / "runs").iterdir())
+    runs = sorted(p.name.rsplit("-", 2)[0] for p in (tmp_path / "runs").iterdir() if not p.name.startswith("batch-"))
     assert runs == ["expects-failures", "walks"]  # each its own run folder
+    (outputs,) = (tmp_path / "runs").glob("batch-*")  # and each run's output, kept
+    assert sorted(p.name for p in outputs.iterdir()) == ["00-expects-failures.err", "00-expects-failures.out",
+                                                          "01-walks.err", "01-walks.out"]
+    assert json.loads((outputs / "01-walks.out").read_text())["passed"] is True
     for entry in entries:
         assert Path(entry["capture"]).is_file()
 
