@@ -137,11 +137,15 @@ def test_lockstep_against_the_emulator_is_repeatable(emulator, tmp_path):
     assert len(sensors[0]) == 27 and sensors[0] == sensors[1]
 
 
-def test_opencv_opens_the_emulator_stream(emulator, terrain_dir):
-    from amos.camera import OpenCVCamera, open_camera
+def test_the_emulator_stream_opens_as_mjpeg_and_in_opencv(emulator, terrain_dir):
+    """open_camera reads the MJPEG stream itself (timeouts, part bound); OpenCV, with its timeouts, reads it too."""
+    from amos.camera import MjpegCamera, OpenCVCamera, open_camera
 
     emu = emulator("--terrain", "grass", "--camera-port", "0", "--images", str(terrain_dir))
     with open_camera(emu.lines["camera"]) as cam:
-        assert isinstance(cam, OpenCVCamera)
+        assert isinstance(cam, MjpegCamera)
+        frame = cam.read()
+    assert frame is not None and frame.image.shape == (360, 640, 3)
+    with OpenCVCamera(emu.lines["camera"]) as cam:
         frame = cam.read()
     assert frame is not None and frame.image.shape == (360, 640, 3)
