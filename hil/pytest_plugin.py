@@ -12,7 +12,10 @@ emulator), ``--hil-marks DIR`` (``DIR/<scenario>.txt``, see
 hil.runner_marks; without it the operator is prompted on the terminal,
 /dev/tty, where there is one). A scenario that needs the emulator is skipped
 with its reason; Ctrl-C stops the robot (it stands) and ends the session as
-interrupted, not as a failure.
+interrupted, not as a failure. A test's timeout (pytest-timeout) stops the
+robot too: the stack stands before the failure leaves ``hil_run``
+(hil.runner_processes), and if pytest itself dies the stack gets its
+parent-death signal.
 """
 
 from __future__ import annotations

@@ -119,3 +119,29 @@ def test_marks_are_for_port_runs(tmp_path: Path) -> None:
                            str(SCENARIOS / "fig12a.toml"), "--marks", str(tmp_path / "m.txt")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "--marks is for --port runs" in proc.stderr
+
+
+def test_operator_marks_after_the_runs_end_are_not_used(tmp_path: Path) -> None:
+    import io
+    import time
+
+    from hil.runner_marks import Operator
+
+    scenario = load_scenario(SCENARIOS / "fig12a.toml")  # two boundaries and the end: three marks
+    said = io.StringIO()
+    operator = Operator(io.StringIO("\n\n\n"), said)
+    operator.start_marking(scenario)
+    operator._thread.join(10)
+    t0_ns = time.time_ns() - 10_000_000_000  # the presses came ~10 s after the run's start
+    assert [m.boundary for m in operator.marks(t0_ns, end_s=60.0)] == [0, 1, 2]
+    assert operator.marks(t0_ns, end_s=5.0) == []
+    assert said.getvalue().count("after the run's end (5.0 s): not used") == 3
+
+
+def test_a_marks_file_with_a_mark_after_the_runs_end_is_refused(tmp_path: Path) -> None:
+    scenario = load_scenario(SCENARIOS / "fig12a.toml")
+    marks = tmp_path / "marks.txt"
+    marks.write_text("10.0\n1e300\n")
+    with pytest.raises(RunnerError, match=r"marks.txt:2: a mark at 1e\+300 s is after the run's end \(40 s\)"):
+        read_marks_file(marks, scenario, end_s=40.0)
+    assert len(read_marks_file(marks, scenario)) == 2  # without the run's end there is nothing to refuse

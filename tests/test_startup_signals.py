@@ -122,3 +122,15 @@ def test_a_camera_that_never_answers_is_an_error_after_its_timeout(emulator, sil
                           timeout=60)
     assert done.returncode == 1
     assert _one_line(done.stderr).startswith(f"amos: error: cannot open camera stream {silent_camera.url}")
+
+
+@pytest.mark.parametrize("address, warned", [("0.0.0.0:0", True), ("127.0.0.1:0", False), ("0", False)])
+def test_live_off_loopback_prints_one_warning_naming_what_is_exposed(address: str, warned: bool) -> None:
+    done = subprocess.run([sys.executable, "-m", "amos", "run", "--port", "nowhere", "--live", address,
+                           "--duration", "1"], capture_output=True, text=True, timeout=60)
+    lines = done.stderr.strip().splitlines()
+    warnings = [line for line in lines if line.startswith("amos: warning: ")]
+    assert len(warnings) == (1 if warned else 0), lines
+    if warned:
+        assert "the camera" in warnings[0] and "motor commands" in warnings[0] and address in warnings[0]
+    assert lines[-1].startswith("amos: error: ")  # then the port, which is not there

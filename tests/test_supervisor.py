@@ -243,3 +243,37 @@ def test_a_stack_whose_bench_is_already_gone_stops_at_once(emulator, tmp_path: P
                           env={**os.environ, PARENT_ENV: str(gone.pid)})
     assert done.returncode == EXIT_SIGNAL_BASE + signal.SIGTERM, done.stderr
     assert "supervisor" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_a_sigkilled_stack_is_reported_with_its_run_folder(emulator, tmp_path: Path) -> None:
+    """Not "exit -9: (no output)": the signal by name, the run folder and the capture it kept."""
+    import threading
+
+    from hil.runner_processes import RunnerError, run_stack_process
+
+    emu = emulator("--no-wire-time")
+    record = tmp_path / "run" / "stack.mcap"
+    record.parent.mkdir()
+    failure: list[BaseException] = []
+
+    def bench() -> None:
+        try:
+            run_stack_process(["--port", str(emu.link), "--clock", "lockstep", "--duration", "600",
+                               "--record", str(record)], timeout=300)
+        except RunnerError as exc:
+            failure.append(exc)
+
+    thread = threading.Thread(target=bench)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not (stacks := _stacks(_descendants(os.getpid()))) or not record.is_file():
+        assert time.monotonic() < deadline, "the stack did not start"
+        time.sleep(0.1)
+    time.sleep(0.5)
+    for pid in stacks:
+        os.kill(pid, signal.SIGKILL)
+    thread.join(60)
+    (error,) = failure
+    message = str(error)
+    assert "was killed by SIGKILL" in message and f"run folder {record.parent}" in message
+    assert str(record) in message and "(no output)" not in message

@@ -75,8 +75,8 @@ def stop_on_signals(stop: StopEvent | None = None) -> Iterator[StopEvent]:
 
     def handler(signum: int, frame: object) -> None:
         if stop.is_set():
-            log.warning("%s during shutdown: already stopping, the standing posture is still sent",
-                        signal.Signals(signum).name)
+            log.warning("%s during shutdown: already stopping%s", signal.Signals(signum).name,
+                        "" if stop.starting else ", the standing posture is still sent")
         first = not stop.is_set()
         stop.request(signum)
         if first and stop.starting:
