@@ -178,8 +178,9 @@ class Rig:
     clock: the stack's clock ("realtime" for a real robot; "lockstep" against
     an emulator started with --mode lockstep). marks: a marks file (checked
     before the walk if it is there, read when the stack has finished, so a
-    light-barrier log written during the run works). operator: prompts and Enter presses (place the robot; without a
-    marks file, one Enter per boundary).
+    light-barrier log written during the run works). operator: prompts and
+    Enter presses (place the robot; without a marks file, one Enter per
+    boundary).
     """
 
     port: str

@@ -273,3 +273,19 @@ def test_the_vision_gap_check_holds_within_the_limit_and_fails_beyond_it() -> No
     failed = check({"vision_gap_s": 3.1, "vision_problem": "CameraLost: MJPEG stream http://cam/ ended"})
     assert failed.passed is False and "http://cam/" in failed.detail
     assert check({"vision_gap_s": None}) is None  # no camera: nothing to check
+
+
+def test_a_stalled_camera_is_named_not_the_classifier(realtime_emulator, mjpeg, tmp_path: Path) -> None:
+    """The worker waits on the camera, not on the classifier: the silence is the camera's, by name."""
+    server = mjpeg(Serve(frames=3, then="stall"), Serve(refuse=True), fps=SLOW_FPS)
+    capture = tmp_path / "run.mcap"
+    done = subprocess.run([sys.executable, "-m", "amos", "run", "--port", str(realtime_emulator.link),
+                           "--camera", server.url, "--classifier-timeout", "0.5", "--duration", "6",
+                           "--record", str(capture), "--json"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    cap = read_capture(capture)
+    assert _events(cap, f"MJPEG stream {server.url} silent for")  # while the read waits (the 2 s read timeout)
+    assert _events(cap, "stalled: no data within the read timeout; reopening it")
+    assert not _events(cap, "classifier silent")
+    assert server.url in summary["vision_problem"] and summary["camera_losses"] == 1

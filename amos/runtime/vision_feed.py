@@ -106,7 +106,7 @@ class VisionFeed:
         tally.last_result = time.perf_counter()
         if tally.silent:
             tally.silent = False
-            self.rec.event("vision", "info", "classifier answers again")
+            self.rec.event("vision", "info", "vision answers again")
         if result.ended:
             tally.camera_ended = True
             self.rec.event("camera", "warning", f"camera ended after {tally.frames} frame(s); {self.keeping()}")
