@@ -124,12 +124,12 @@ def test_a_killed_bench_leaves_no_process_of_its_run(tmp_path: Path, sig: int) -
     out, err = proc.communicate(timeout=120)
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
-        # The stack stopped as on SIGTERM and closed its capture on its own. (Whether its standing posture
-        # reached the emulator, which got its own SIGTERM at the same moment, is a race: the port path
-        # below is where standing is checked.)
+        # The stack stopped on its own and closed its capture. The emulator got its SIGTERM at the same
+        # moment: which the stack saw first, the signal or the closed pty, and whether the standing posture
+        # still reached the emulator, is a race (the port test below is where standing is checked).
         (stack_mcap,) = runs.glob("*/stack.mcap")
         cap = read_capture(stack_mcap)
-        assert cap.complete and cap.topic("/run/summary")[0].message["signal"] == "SIGTERM"
+        assert cap.complete and cap.topic("/run/summary")[0].message["stop"] in ("signal", "link-closed")
     else:
         assert proc.returncode == EXIT_SIGNAL_BASE + signal.SIGTERM, err
         result = json.loads(out)
