@@ -69,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     with signals_as_ctrl_c() as caught:
         code = run(PROGRAM, argv)
     if caught and code == EXIT_INTERRUPTED:
+        print(f"amos-hil: stopped by {signal.Signals(caught[0]).name}", file=sys.stderr)
         return EXIT_SIGNAL_BASE + caught[0]
     return code
 

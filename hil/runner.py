@@ -26,7 +26,8 @@ robot stands between scenarios. Ctrl-C stops the stack cleanly (it stands)
 and the run is reported as interrupted, not failed.
 
 Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 5 skipped
-(the scenario needs the emulator); 130 interrupted (Ctrl-C).
+(the scenario needs the emulator); 130 interrupted (Ctrl-C); 143, 129, 131
+stopped by SIGTERM, SIGHUP, SIGQUIT, handled as Ctrl-C (hil.cli).
 
 Several scenarios (``amos-hil run A.toml B.toml ... [--jobs N]``) each run as
 their own `amos-hil run`, N at a time on the emulator, one after another on a
