@@ -134,3 +134,4 @@ def test_live_off_loopback_prints_one_warning_naming_what_is_exposed(address: st
     if warned:
         assert "the camera" in warnings[0] and "motor commands" in warnings[0] and address in warnings[0]
     assert lines[-1].startswith("amos: error: ")  # then the port, which is not there
+

@@ -87,3 +87,25 @@ def test_triage_of_a_bench_capture_shows_its_verdict(live, tmp_path):
     assert [g["terrain"] for g in s["segments"]] == ["floor"]
     assert s["topics"]["/emulator/truth"] >= result.summary["steps"]
     assert (tmp_path / "r" / "gait.png").is_file() and (tmp_path / "r" / "timeline.png").is_file()
+
+
+def test_replay_of_a_capture_without_a_scenario_says_what_is_missing(tmp_path: Path) -> None:
+    """A bare `amos run` capture has neither a stored scenario nor a scenario name: no "packaged for None"."""
+    import subprocess
+    import sys
+
+    from test_runtime_emulator import Emulator
+
+    emu = Emulator(tmp_path, "--no-wire-time")
+    capture = tmp_path / "bare.mcap"
+    try:
+        subprocess.run([sys.executable, "-m", "amos", "run", "--clock", "lockstep", "--port", str(emu.link),
+                        "--duration", "0.5", "--record", str(capture)], check=True, capture_output=True, timeout=60)
+    finally:
+        emu.stop()
+    done = subprocess.run([sys.executable, "-m", "hil", "replay", str(capture)], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert "no scenario name (metadata 'hil_scenario')" in line and "None" not in line
+    assert line.endswith("pass the scenario file with --scenario FILE")
