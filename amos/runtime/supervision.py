@@ -37,15 +37,20 @@ WATCH_S = 0.1
 PR_SET_PDEATHSIG = 1
 
 
+def _prctl() -> Callable[..., int] | None:
+    """The C library's prctl (Linux), None where there is none."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
 def set_parent_death_signal(sig: int = signal.SIGTERM) -> bool:
     """Ask the kernel for ``sig`` when the parent exits (Linux); False where that is not available."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
+    prctl = _prctl()
+    return prctl is not None and prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
 
 
 def parent_death_preexec(sig: int = signal.SIGTERM, then: Callable[[], None] | None = None) -> Callable[[], None]:
@@ -57,10 +62,7 @@ def parent_death_preexec(sig: int = signal.SIGTERM, then: Callable[[], None] | N
     runs after it (e.g. the real-time policy).
     """
     parent = os.getpid()
-    prctl = None
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            prctl = ctypes.CDLL(None, use_errno=True).prctl
+    prctl = _prctl()
 
     def apply() -> None:
         if prctl is not None:
