@@ -54,8 +54,8 @@ class Job:
 
     def start(self, own_session: bool, stem: Path) -> None:
         """Start the run, its stdout and stderr into ``<stem>.out`` and ``<stem>.err`` (no pipe to fill)."""
-        self.out = open(stem.with_suffix(".out"), "w+", encoding="utf-8")  # noqa: SIM115 - closed in output()
-        self.err = open(stem.with_suffix(".err"), "w+", encoding="utf-8")  # noqa: SIM115
+        self.out = open(f"{stem}.out", "w+", encoding="utf-8")  # noqa: SIM115 - closed in output()
+        self.err = open(f"{stem}.err", "w+", encoding="utf-8")  # noqa: SIM115
         self.started = time.perf_counter()
         self.proc = subprocess.Popen(self.cmd, stdout=self.out, stderr=self.err, start_new_session=own_session,
                                      preexec_fn=parent_death_preexec())
