@@ -54,6 +54,9 @@ HIL_EXIT_CODES: dict[int, str] = {
     EXIT_INCOMPLETE: "incomplete (run, replay: nothing failed, but a demanded check could not run; "
                      "named on stderr)",
     EXIT_INTERRUPTED: EXIT_CODES[EXIT_INTERRUPTED] + " (run: the robot stopped and stands; not a failure)",
+    129: "stopped by SIGHUP (128 + N for signal N), handled as Ctrl-C: the robot stopped and stands",
+    131: "stopped by SIGQUIT, as Ctrl-C",
+    143: "stopped by SIGTERM, as Ctrl-C",
     EXIT_BROKEN_PIPE: EXIT_CODES[EXIT_BROKEN_PIPE],
 }
 

@@ -29,7 +29,8 @@ and the run is reported as interrupted, not failed.
 
 Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 5 skipped
 (the scenario needs the emulator); 6 incomplete (nothing failed, but a
-demanded check could not run: each is named); 130 interrupted (Ctrl-C).
+demanded check could not run: each is named); 130 interrupted (Ctrl-C); 143,
+129, 131 stopped by SIGTERM, SIGHUP, SIGQUIT, handled as Ctrl-C (hil.cli).
 
 Several scenarios (``amos-hil run A.toml B.toml ... [--jobs N]``) each run as
 their own `amos-hil run`, N at a time on the emulator, one after another on a
@@ -57,11 +58,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from amos.control import CONTROL_PERIOD_S
 from hil.assertions import Evaluation, Observation, evaluate, outcome_of
 from hil.errors import HilError
 from hil.runner_capture import BodyReached, check_truth_covers, merge_capture, observation_from, read_truth
 from hil.runner_logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
-from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
+from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, run_end_s, step_times_s
 from hil.paths import DEFAULT_RUNS
 from hil.runner_model import check_model, default_model, ensure_model, image_source
 from hil.runner_processes import (
@@ -177,10 +179,11 @@ class Rig:
     """How a run on a real port (or a hand-started emulator) is driven.
 
     clock: the stack's clock ("realtime" for a real robot; "lockstep" against
-    an emulator started with --mode lockstep). marks: a marks file (read when
-    the stack has finished, so a light-barrier log written during the run
-    works). operator: prompts and Enter presses (place the robot; without a
-    marks file, one Enter per boundary).
+    an emulator started with --mode lockstep). marks: a marks file (checked
+    before the walk if it is there, read when the stack has finished, so a
+    light-barrier log written during the run works). operator: prompts and
+    Enter presses (place the robot; without a marks file, one Enter per
+    boundary).
     """
 
     port: str
@@ -191,13 +194,15 @@ class Rig:
     operator: Operator | None = None
 
     def marks_for(self, scenario: Scenario, capture: Any) -> list[Mark] | None:
+        """The run's marks; a mark after the run's end is refused (file) or not used (operator)."""
+        end_s = run_end_s(step_times_s(capture), CONTROL_PERIOD_S)
         if self.marks is not None:
             if not self.marks.is_file():
                 raise RunnerError(f"no marks file at {self.marks} when the run ended")
-            return read_marks_file(self.marks, scenario)
+            return read_marks_file(self.marks, scenario, end_s)
         if self.operator is not None:
             steps = capture.topic("/control/neurons")
-            return self.operator.marks(steps[0].log_time_ns if steps else 0)
+            return self.operator.marks(steps[0].log_time_ns if steps else 0, end_s)
         return None
 
 
@@ -255,7 +260,10 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     if rig is None and outcome_of(summary) == "ok":  # a run cut short by a fault ends before its truth does
         check_truth_covers(truth, int(summary.get("steps") or 0), run_dir / "truth.jsonl")
     obs = observation_from(stack_capture, truth, summary)
-    marks = rig.marks_for(scenario, stack_capture) if rig is not None else None
+    try:
+        marks = rig.marks_for(scenario, stack_capture) if rig is not None else None
+    except RunnerError as exc:
+        raise RunnerError(f"{exc} (the run's capture is kept: {stack_mcap})") from None
     records: list[dict[str, Any]] = []
     if marks is not None:
         steps = mark_steps(marks, step_times_s(stack_capture))
@@ -319,6 +327,8 @@ def run_scenario(
         raise RunnerError("Enter presses are wall-clock times: with --clock lockstep give --marks FILE")
     if rig is not None and rig.camera is not None:
         check_model(rig.model, scenario)  # before anything starts
+    if marks is not None and marks.is_file():  # a file there now is checked before the walk, again after it
+        read_marks_file(marks, scenario, scenario.duration_s)
     t0 = time.perf_counter()
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)

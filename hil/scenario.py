@@ -43,6 +43,7 @@ A scenario is TOML::
     demand_on_rig = ["energy"]       # optional: checks the rig cannot make by design that the run
                                      # still demands there ("energy", "adaptive_saving"); without
                                      # them a rig run is incomplete instead of their being "not applicable"
+    max_vision_gap_s = 5.0           # with a camera: longest run time without a classified frame
 
 ``switches`` defaults to one per change of the course's expected gait
 (hil.switches); state it where a segment without a ``gait`` must cause none.
@@ -65,6 +66,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from amos.gait import MAX_C
+from amos.toml_bounds import TomlBoundsError, check_toml, read_toml_text
 from amos.vision.groups import TERRAIN_GROUPS
 from emulator.course import MAX_SEGMENT_M
 from hil.analysis import GAITS, UNKNOWN
@@ -89,6 +91,7 @@ _EXPECT_KEYS = {
     "exit", "max_transition_cycles", "switches", "min_cycles", "min_distance_m",
     "loop_period_ms", "loop_jitter_p99_ms", "link_failures", "stuck_legs", "adaptive_saving_min",
     "demand_on_rig",
+    "max_vision_gap_s",
 }
 #: Checks a scenario may demand on the rig although the rig cannot make them by design.
 RIG_DEMANDS = ("energy", "adaptive_saving")
@@ -142,6 +145,7 @@ class Expect:
     stuck_legs: tuple[str, ...] | None = None
     adaptive_saving_min: float | None = None
     demand_on_rig: tuple[str, ...] = ()
+    max_vision_gap_s: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -310,6 +314,8 @@ def _expect(r: _Reader, table: Any) -> Expect:
         kw["loop_period_ms"] = r.bounds(t["loop_period_ms"], "expect.loop_period_ms")
     if "loop_jitter_p99_ms" in t:
         kw["loop_jitter_p99_ms"] = r.number(t["loop_jitter_p99_ms"], "expect.loop_jitter_p99_ms", low=0.0)
+    if "max_vision_gap_s" in t:
+        kw["max_vision_gap_s"] = r.number(t["max_vision_gap_s"], "expect.max_vision_gap_s", positive=True)
     if "link_failures" in t:
         kw["link_failures"] = r.bounds(t["link_failures"], "expect.link_failures")
     if "stuck_legs" in t:
@@ -403,9 +409,12 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_toml_text(path)
+        check_toml(text)
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"cannot read scenario {path}: {exc}") from None
+    except TomlBoundsError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

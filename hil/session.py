@@ -88,6 +88,11 @@ def _main(args: argparse.Namespace) -> int:
         from hil.runner_batch import run_batch
 
         return run_batch(args)
+    if args.live is not None:
+        from amos.runtime.cli import live_exposure_warning
+
+        if (warning := live_exposure_warning(args.live)) is not None:
+            print(f"amos-hil: warning: {warning}", file=sys.stderr)
     interactive = args.operator if args.operator is not None else sys.stdin.isatty()
     operator = Operator(sys.stdin, sys.stderr) if args.port is not None and interactive else None
     try:
