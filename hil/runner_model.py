@@ -22,6 +22,8 @@ import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from importlib.resources import files
+from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from hil.paths import DATA_ENV, MODELS_DIR, SHARED_TERRAIN
@@ -35,6 +37,8 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 TRAIN_PER_CLASS = 40
 #: Generated textures per class when the real images are absent (the first 80 % train).
 TEXTURES_PER_CLASS = 60
+#: The package whose source is the training code (its every module goes into the model key).
+TRAINING_PACKAGE = "amos.vision"
 #: The bench model's parameters (amos.vision.TerrainClassifier); chosen with
 #: benchmarks/hil_model_select.py: see benchmarks/RESULTS-hil.md.
 BENCH_MODEL = {"features": "sift", "max_side": 240}
@@ -119,11 +123,9 @@ def default_model(images: Path, image_range: str | None = None) -> Path:
 def model_key(images: Path, image_range: str | None) -> str:
     """12 hex digits of what the bench model is made of: the training code (every source file of
     amos.vision), its parameters, and the training images (each one's class, name and size)."""
-    import amos.vision
-
     digest = hashlib.sha256(repr((BENCH_MODEL, TRAIN_PER_CLASS, _train_end(image_range))).encode())
-    for source in sorted(Path(amos.vision.__file__).parent.rglob("*.py")):
-        digest.update(source.name.encode() + source.read_bytes())
+    for name, text in _sources(files(TRAINING_PACKAGE)):
+        digest.update(name.encode() + text)
     end = _train_end(image_range) or 1.0  # no block shown apart: it trains on every image
     if images.is_dir():
         for cls in sorted(p for p in images.iterdir() if p.is_dir()):
@@ -131,6 +133,17 @@ def model_key(images: Path, image_range: str | None) -> str:
             for f in files[: int(end * len(files))]:
                 digest.update(f"{cls.name}/{f.name}:{f.stat().st_size}".encode())
     return digest.hexdigest()[:12]
+
+
+def _sources(folder: Traversable, prefix: str = "") -> list[tuple[str, bytes]]:
+    """(relative name, bytes) of every .py file in a package folder, sorted, subpackages included."""
+    out: list[tuple[str, bytes]] = []
+    for item in sorted(folder.iterdir(), key=lambda t: t.name):
+        if item.is_dir():
+            out += _sources(item, f"{prefix}{item.name}/")
+        elif item.name.endswith(".py"):
+            out.append((prefix + item.name, item.read_bytes()))
+    return out
 
 
 def _train_end(image_range: str | None) -> float:

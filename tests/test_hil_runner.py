@@ -63,7 +63,6 @@ def test_one_model_per_image_source(tmp_path: Path) -> None:
 
 
 def test_the_model_key_follows_code_parameters_and_training_images(tmp_path: Path, monkeypatch) -> None:
-    import amos.vision
     from hil import runner_model
 
     images = tmp_path / "imgs"
@@ -82,10 +81,11 @@ def test_the_model_key_follows_code_parameters_and_training_images(tmp_path: Pat
     monkeypatch.setattr(runner_model, "BENCH_MODEL", {**runner_model.BENCH_MODEL, "max_side": 320})
     assert runner_model.model_key(images, "0.8:1.0") != changed_image  # other parameters
     monkeypatch.undo()
-    code = tmp_path / "vision"
-    code.mkdir()
+    code = tmp_path / "code" / "other_vision"
+    code.mkdir(parents=True)
     (code / "__init__.py").write_text("# other training code\n")
-    monkeypatch.setattr(amos.vision, "__file__", str(code / "__init__.py"))
+    monkeypatch.syspath_prepend(str(tmp_path / "code"))
+    monkeypatch.setattr(runner_model, "TRAINING_PACKAGE", "other_vision")
     assert runner_model.model_key(images, "0.8:1.0") != changed_image  # other code
 
 
