@@ -129,8 +129,8 @@ def model_key(images: Path, image_range: str | None) -> str:
     end = _train_end(image_range) or 1.0  # no block shown apart: it trains on every image
     if images.is_dir():
         for cls in sorted(p for p in images.iterdir() if p.is_dir()):
-            files = _sorted_images(cls)
-            for f in files[: int(end * len(files))]:
+            names = _sorted_images(cls)
+            for f in names[: int(end * len(names))]:
                 digest.update(f"{cls.name}/{f.name}:{f.stat().st_size}".encode())
     return digest.hexdigest()[:12]
 
