@@ -9,10 +9,11 @@ from the emulator's ground truth (``--emulator``). On the robot (``--port``)
 the operator measures the whole walk's distance and types it in, so the energy
 is the whole walk's, transient included. A walk too short to measure (fewer
 than MIN_CYCLES whole cycles after the transient, or less than MIN_DISTANCE_M)
-is refused with the reason. The c with the
-least energy per metre goes into the group's entry of a gait table TOML
+is reported with the reason and left out; the c with the least energy per
+metre among the others goes into the group's entry of a gait table TOML
 (the format ``amos.gait.load_gait_table`` reads); the other entries come
-from ``--base`` (default: the packaged table).
+from ``--base`` (default: the packaged table). ``--plot`` draws J/m against c
+with the chosen optimum.
 """
 
 from __future__ import annotations
@@ -38,6 +39,10 @@ GROUP_TERRAIN = {"stiff": "floor", "loose": "sand", "rough": "gravel", "vegetate
 #: At most this many c values, and seconds per c, in one calibration (a typo is refused, not walked).
 MAX_CS = 1000
 MAX_DURATION_S = 3600.0
+#: The default sweep: c values and seconds per walk. Its lowest c is its slowest gait, and 20 s
+#: measure it (c = 0.02 needs about 40 s: one CPG cycle takes over 6 s there).
+DEFAULT_CS = "0.03:0.20:0.01"
+DEFAULT_DURATION_S = 20.0
 
 
 class CalibrationError(HilError):
@@ -46,16 +51,21 @@ class CalibrationError(HilError):
 
 @dataclass(frozen=True)
 class Point:
-    """One c of the sweep: mean current, distance and energy per metre over the measured walk."""
+    """One c of the sweep: mean current, distance and energy per metre over the measured walk
+    (energy_J_per_m None, with the reason, for a walk too short to measure)."""
 
     c: float
     current_A: float
     distance_m: float
     seconds: float
     energy_J_per_m: float | None
+    reason: str | None = None
 
-    def to_dict(self) -> dict[str, float | None]:
-        return {k: (None if v is None or not math.isfinite(v) else round(v, 4)) for k, v in self.__dict__.items()}
+    def to_dict(self) -> dict[str, float | str | None]:
+        out: dict[str, float | str | None] = {}
+        for k, v in self.__dict__.items():
+            out[k] = v if v is None or isinstance(v, str) else None if not math.isfinite(v) else round(v, 4)
+        return out
 
 
 def parse_range(text: str) -> list[float]:
@@ -134,12 +144,17 @@ def _walk(c: float, group: str, duration_s: float, port: str | None, work: Path,
             emulator.stop()
     obs = observation_from(read_capture(record), read_truth(emulator.truth) if emulator else [], summary)
     starts = [cycle.start for cycle in analyze(obs.foot).cycles]
-    if obs.x_m is not None:
+    if obs.x_m is None:
+        return energy_point(c, obs.current_A, None, starts, ask_distance(c))
+    try:
         return energy_point(c, obs.current_A, np.concatenate([[0.0], obs.x_m]), starts)
-    return energy_point(c, obs.current_A, None, starts, ask_distance(c))
+    except CalibrationError as exc:  # one c too slow to measure: reported, the sweep goes on
+        seconds = len(obs.current_A) * CONTROL_PERIOD_S
+        return Point(c, float(np.mean(obs.current_A)) if len(obs.current_A) else math.nan,
+                     float(obs.x_m[-1]) if len(obs.x_m) else 0.0, seconds, None, str(exc))
 
 
-def calibrate(group: str, cs: list[float], *, duration_s: float = 20.0, port: str | None = None,
+def calibrate(group: str, cs: list[float], *, duration_s: float = DEFAULT_DURATION_S, port: str | None = None,
               ask_distance: Callable[[float], float] | None = None, seed: int = 1) -> list[Point]:
     """Walk at each c and measure; returns one Point per c (progress on a terminal)."""
     if group not in GROUP_TERRAIN:
@@ -161,10 +176,37 @@ def _ask_operator(c: float) -> float:
 
 
 def best(points: list[Point]) -> Point:
+    """The point of least energy per metre; CalibrationError, with each walk's reason, when none measured."""
     valid = [p for p in points if p.energy_J_per_m is not None]
     if not valid:
-        raise CalibrationError("no c walked far enough to measure an energy per metre")
+        reasons = "; ".join(p.reason for p in points if p.reason)
+        raise CalibrationError("no c walked far enough to measure an energy per metre" + (f": {reasons}" if reasons else ""))
     return min(valid, key=lambda p: p.energy_J_per_m)
+
+
+def plot(points: list[Point], chosen: Point, group: str, path: Path) -> Path:
+    """J/m against c (PNG): the measured walks, the chosen optimum marked, walks too short noted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    measured = [p for p in points if p.energy_J_per_m is not None]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot([p.c for p in measured], [p.energy_J_per_m for p in measured], "o-", color="tab:blue", label="measured walk")
+    ax.plot([chosen.c], [chosen.energy_J_per_m], "*", markersize=16, color="tab:red",
+            label=f"optimum c = {chosen.c:g} ({chosen.energy_J_per_m:.0f} J/m)")
+    for n, p in enumerate(q for q in points if q.energy_J_per_m is None):
+        ax.axvline(p.c, color="grey", linestyle=":", label="too short to measure" if n == 0 else None)
+    ax.set_xlabel("control input c")
+    ax.set_ylabel("energy per metre (J/m)")
+    ax.set_title(f"Calibration of the {group} group on {GROUP_TERRAIN[group]} (steady whole cycles)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def write_table(out: Path, group: str, c: float, base: Path | None) -> Path:
@@ -191,22 +233,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where.add_argument("--port", help="the real robot's serial port (distances typed in on stdin)")
     where.add_argument("--emulator", action="store_true", help="walk the emulator (distance from its truth)")
     p.add_argument("--group", required=True, choices=sorted(GROUP_TERRAIN))
-    p.add_argument("--c", default="0.02:0.20:0.01", metavar="LO:HI:STEP", help="c values (default 0.02:0.20:0.01)")
-    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="seconds per c (default 20)")
+    p.add_argument("--c", default=DEFAULT_CS, metavar="LO:HI:STEP", help=f"c values (default {DEFAULT_CS})")
+    p.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, metavar="S",
+                   help=f"seconds per c (default {DEFAULT_DURATION_S:g}; c = 0.02 needs 40)")
     p.add_argument("--base", type=Path, help="gait table to start from (default: the packaged one)")
     p.add_argument("--out", type=Path, help="write the calibrated gait table here")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="draw J/m against c with the chosen optimum into this PNG")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_main)
 
 
-def check_inputs(group: str, cs: list[float], duration_s: float, base: Path | None, out: Path | None) -> None:
+def check_inputs(group: str, cs: list[float], duration_s: float, base: Path | None, out: Path | None,
+                 plot_path: Path | None = None) -> None:
     """Refuse bad inputs before any walk: every c must make a valid table from base; out must be writable."""
     from amos.errors import AmosError
 
     if not (math.isfinite(duration_s) and 0 < duration_s <= MAX_DURATION_S):
         raise CalibrationError(f"--duration {duration_s:g}: must be in (0, {MAX_DURATION_S:g}] seconds")
-    if out is not None and (out.is_dir() or not out.parent.is_dir()):
-        raise CalibrationError(f"--out {out}: not a file in an existing folder")
+    for flag, path in (("--out", out), ("--plot", plot_path)):
+        if path is not None and (path.is_dir() or not path.parent.is_dir()):
+            raise CalibrationError(f"{flag} {path}: not a file in an existing folder")
     with tempfile.TemporaryDirectory(prefix="amos-calibrate-check-") as tmp:
         for c in cs:
             try:
@@ -217,18 +263,22 @@ def check_inputs(group: str, cs: list[float], duration_s: float, base: Path | No
 
 def _main(args: argparse.Namespace) -> int:
     cs = parse_range(args.c)
-    check_inputs(args.group, cs, args.duration, args.base, args.out)
+    check_inputs(args.group, cs, args.duration, args.base, args.out, args.plot)
     points = calibrate(args.group, cs, duration_s=args.duration, port=None if args.emulator else args.port)
     chosen = best(points)
     if args.out:
         write_table(args.out, args.group, chosen.c, args.base)
+    if args.plot:
+        plot(points, chosen, args.group, args.plot)
     if args.json:
         print(json.dumps({"group": args.group, "best_c": chosen.c, "points": [p.to_dict() for p in points],
-                          "out": str(args.out) if args.out else None}, indent=2))
+                          "out": str(args.out) if args.out else None, "plot": str(args.plot) if args.plot else None},
+                         indent=2))
     else:
         print(f"{'c':>6} {'I (A)':>7} {'d (m)':>7} {'J/m':>9}")
         for p in points:
             e = "-" if p.energy_J_per_m is None else f"{p.energy_J_per_m:9.1f}"
-            print(f"{p.c:>6g} {p.current_A:7.2f} {p.distance_m:7.3f} {e:>9}")
-        print(f"most efficient for {args.group}: c = {chosen.c:g}" + (f" → {args.out}" if args.out else ""))
+            print(f"{p.c:>6g} {p.current_A:7.2f} {p.distance_m:7.3f} {e:>9}" + (f"  ({p.reason})" if p.reason else ""))
+        print(f"most efficient for {args.group}: c = {chosen.c:g}" + (f" → {args.out}" if args.out else "")
+              + (f"; plot {args.plot}" if args.plot else ""))
     return 0

@@ -70,3 +70,31 @@ def test_written_table_reads_back_with_only_the_group_changed(tmp_path) -> None:
     assert table.groups["rough"] == 0.08
     assert {k: v for k, v in table.groups.items() if k != "rough"} == {
         k: v for k, v in base.groups.items() if k != "rough"}
+
+
+def test_calibrate_on_its_default_duration_measures_the_defaults_slowest_c_and_plots(tmp_path) -> None:
+    """Issue 23: `calibrate --emulator --group stiff` failed on its own defaults (c=0.02 too short in 20 s).
+
+    The default range's lowest c is its slowest gait, so if it measures at the default duration the
+    rest do too; a c below it is reported with its reason and the sweep still picks an optimum."""
+    import json
+
+    from PIL import Image
+
+    from hil.calibrate import DEFAULT_CS
+
+    lowest = parse_range(DEFAULT_CS)[0]
+    plot = tmp_path / "stiff.png"
+    done = subprocess.run(
+        [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "calibrate", "--emulator",
+         "--group", "stiff", "--c", f"0.02:{lowest:g}:{lowest - 0.02:g}", "--out", str(tmp_path / "g.toml"),
+         "--plot", str(plot), "--json"],
+        capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    short, slowest = report["points"]
+    assert short["c"] == 0.02 and short["energy_J_per_m"] is None and "too short to measure" in short["reason"]
+    assert slowest["c"] == lowest and slowest["energy_J_per_m"] > 0 and slowest["reason"] is None
+    assert report["best_c"] == lowest and load_gait_table(tmp_path / "g.toml").groups["stiff"] == lowest
+    with Image.open(plot) as image:
+        assert image.format == "PNG" and image.width >= 600

@@ -37,13 +37,66 @@ def test_train_classify_evaluate(folder, tmp_path, capsys):
     assert line["class"] == "brick" and line["group"] == "stiff"
     assert 0 < line["confidence"] <= 1 and line["ms"] > 0
 
-    assert main(["vision", "evaluate", str(model), str(folder), "--json"]) == 0
+    assert main(["vision", "evaluate", str(model), str(folder), "--held-out", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"accuracy", "n", "per_class", "confusion", "classes", "skipped"}
+    assert set(result) == {"accuracy", "n", "per_class", "confusion", "classes", "skipped", "scope", "folder_images"}
     assert result["skipped"] == 1  # broken.png
-    assert result["n"] == report["n_test"]  # the held-out block the model recorded
+    assert result["scope"] == "held-out" and result["n"] == report["n_test"]  # the held-out block the model recorded
+    assert result["folder_images"] > result["n"]
     assert result["classes"] == ["brick", "grass", "gravel"]
     assert result["accuracy"] >= 0.8
+
+
+def test_evaluate_scores_a_new_folder_whole_and_says_so(folder, tmp_path, capsys, caplog):
+    """A folder the model never saw, whose file names happen to match its held-out block, is scored whole."""
+    import shutil
+
+    model = tmp_path / "m.npz"
+    assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10", "--vocabulary-size", "12", "--json"]) == 0
+    n_test = json.loads(capsys.readouterr().out)["n_test"]
+    new = tmp_path / "new"
+    for name in ("grass", "gravel"):  # same names as the training folder's files; brick absent
+        shutil.copytree(folder / name, new / name)
+    (new / "grass" / "broken.png").unlink()
+    n_new = sum(1 for _ in new.glob("*/*.png"))
+    assert main(["vision", "evaluate", str(model), str(new)]) == 0
+    out = capsys.readouterr().out
+    assert f"on every image: {n_new} of {new}" in out
+    assert "brick: no images" in out and "recall 0.000, precision 0.000, n 0" not in out
+    assert main(["vision", "evaluate", str(model), str(new), "--held-out"]) == 0
+    out = capsys.readouterr().out
+    assert "the model's held-out block:" in out and f"of {n_new} images" in out and n_new > n_test * 2 // 3
+    # its own training folder, whole: said to include training images
+    assert main(["vision", "evaluate", str(model), str(folder), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["scope"] == "all" and "includes its training images" in caplog.text
+    # a model trained on every image has no held-out block to score
+    assert main(["vision", "train", str(folder), "--all", "--folds", "0", "--out", str(model), "--train-per-class", "5",
+                 "--vocabulary-size", "12"]) == 0
+    capsys.readouterr()
+    assert main(["vision", "evaluate", str(model), str(new), "--held-out"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no held-out block" in err
+
+
+def test_evaluate_plot_draws_the_confusion_matrix(folder, tmp_path, capsys):
+    from PIL import Image
+
+    from amos.vision.classifier import load_model
+    from amos.vision.confusion_plot import confusion_table
+    from amos.vision.training import evaluate_folder
+
+    model = tmp_path / "m.npz"
+    assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10", "--vocabulary-size", "12"]) == 0
+    png = tmp_path / "confusion.png"
+    assert main(["vision", "evaluate", str(model), str(folder), "--held-out", "--plot", str(png)]) == 0
+    assert f"confusion matrix: {png}" in capsys.readouterr().out
+    with Image.open(png) as image:
+        assert image.format == "PNG" and image.width > 300 and image.height > 300
+    result = evaluate_folder(load_model(model), folder, scope="held-out")
+    rows, columns, matrix = confusion_table(result)
+    assert rows == ["brick", "grass", "gravel"] and columns[:3] == rows
+    assert matrix.sum() == result.n  # every scored frame in one cell, "unknown" included
+    assert [int(matrix[i, i]) for i in range(3)] == [result.confusion[i][i] for i in range(3)]
 
 
 def test_errors_are_one_line_and_non_zero(folder, tmp_path, capsys):

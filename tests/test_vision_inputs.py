@@ -17,7 +17,7 @@ import pytest
 from amos.camera import MAX_FRAME_PIXELS, CameraError, open_camera
 from amos.cli import main
 from amos.vision import ModelFormatError, TerrainClassifier, VisionError, load_image_folder
-from amos.vision.data import block_folds
+from amos.vision.data import block_folds, widest_gap
 from amos.vision.images import MAX_PIXELS, check_image, decode_image, read_image
 from amos.vision.modelfile import PARAMETERS, read_model, write_model
 from amos.vision.training import train_classifier
@@ -157,8 +157,24 @@ def test_block_folds_test_every_image_once_per_class_with_a_gap():
             train = fold.train[(fold.train >= lo) & (fold.train < hi)]
             assert np.all(np.diff(test) == 1)  # one contiguous block in file order
             assert np.min(np.abs(train[:, None] - test[None, :])) > 2
-    with pytest.raises(VisionError, match="no training images left"):
-        block_folds(["a"] * 12 + ["b"] * 40, n_folds=3, gap=5)
+    with pytest.raises(VisionError, match="fewer than 3 blocks"):
+        block_folds(["a"] * 2 + ["b"] * 40, n_folds=3, gap=5)
+
+
+def test_a_small_class_gets_a_narrower_gap_and_still_trains_in_every_fold(caplog):
+    """The smallest class that folds has k images: its gap narrows (logged), the big class keeps the whole gap."""
+    labels = ["a"] * 12 + ["b"] * 40
+    folds = block_folds(labels, n_folds=3, gap=5)
+    assert "narrowed from 5" in caplog.text and "a (12 images): 3" in caplog.text and "b (40" not in caplog.text
+    for fold in folds:
+        a_train, a_test = fold.train[fold.train < 12], fold.test[fold.test < 12]
+        assert len(a_train) and np.min(np.abs(a_train[:, None] - a_test[None, :])) > 3  # the narrowed gap, kept
+        b_train, b_test = fold.train[fold.train >= 12], fold.test[fold.test >= 12]
+        assert np.min(np.abs(b_train[:, None] - b_test[None, :])) > 5
+    assert widest_gap(12, 3, [np.array([1])], 5) == 3  # middle block 4..7: 3 files each side leave 0 and 11
+    assert widest_gap(3, 3, [np.array([f]) for f in range(3)], 5) == 0  # one image per block: no gap at all
+    tiny = block_folds(["a"] * 3 + ["b"] * 3, n_folds=3)
+    assert all(len(f.train) == 4 and len(f.test) == 2 for f in tiny)
     with pytest.raises(VisionError, match="at least 2 folds"):
         block_folds(labels, n_folds=1)
 

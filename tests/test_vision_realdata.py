@@ -46,3 +46,29 @@ def test_objects_beat_chance(objects_dir):
         [folder.paths[keep[i]] for i in test], [labels[i] for i in test],
     )
     assert result.accuracy > 0.45  # chance is 0.2
+
+
+def test_train_all_on_a_harvested_size_folder_of_7_per_class(terrain_dir, tmp_path, capsys):
+    """README: the smallest folder `vision train --all` takes is k images per class for k folds (7 ≥ 5 and ≥ 2)."""
+    import json
+    import shutil
+
+    from amos.cli import main
+
+    data = tmp_path / "harvested"
+    for name in ("sand", "gravel", "floor"):  # fig12a's classes, 7 pictures each spread over the recording
+        files = sorted((terrain_dir / name).iterdir(), key=lambda p: int(p.stem))
+        (data / name).mkdir(parents=True)
+        for f in files[:: len(files) // 7][:7]:
+            shutil.copy(f, data / name / f.name)
+    model = tmp_path / "rig.npz"
+    for folds in ("2", "5"):
+        assert main(["vision", "train", "--all", str(data), "--folds", folds, "--out", str(model), "--json"]) == 0
+        captured = capsys.readouterr()
+        report = json.loads(captured.out)
+        assert report["n_train"] == 21 and report["cross_validation"]["folds"] == int(folds)
+        assert report["cross_validation"]["n"] == 21  # every image predicted once
+        assert "narrowed from 5" in captured.err  # 7 pictures cannot keep 5 files each side of a test block
+    assert main(["vision", "train", "--all", str(data), "--folds", "8", "--out", str(model)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "8-fold cross-validation needs 8 images per class" in err

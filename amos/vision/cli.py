@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from amos.vision.options import FEATURES, KERNELS
 
@@ -42,10 +43,13 @@ def register(subparsers) -> None:
 
     evaluate = sub.add_parser(
         "evaluate",
-        help="accuracy on DATA_DIR: the held-out block the model recorded at training, else every image",
+        help="accuracy on every image of DATA_DIR (--held-out: only the block the model held out at training)",
     )
     evaluate.add_argument("model", metavar="MODEL")
     evaluate.add_argument("data_dir", metavar="DATA_DIR")
+    evaluate.add_argument("--held-out", action="store_true",
+                          help="score only the files the model recorded as held out (for the folder it trained on)")
+    evaluate.add_argument("--plot", metavar="PNG", help="also draw the confusion matrix into this PNG file")
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(func=_evaluate)
 
@@ -117,11 +121,28 @@ def _evaluate(args: argparse.Namespace) -> int:
     from amos.vision.classifier import load_model
     from amos.vision.training import evaluate_folder
 
-    result = evaluate_folder(load_model(args.model), args.data_dir, progress=not args.json)
+    scope = "held-out" if args.held_out else "all"
+    result = evaluate_folder(load_model(args.model), args.data_dir, progress=not args.json, scope=scope)
+    if args.plot:
+        from amos.vision.confusion_plot import plot_confusion
+
+        scored = "held-out block" if result.scope == "held-out" else "every image"
+        plot_confusion(result, args.plot, f"{Path(args.model).name} on {Path(args.data_dir).name}/ ({scored})")
     if args.json:
-        print(json.dumps(result.to_dict()))
+        print(json.dumps(result.to_dict() | ({"plot": args.plot} if args.plot else {})))
     else:
-        print(f"accuracy {result.accuracy:.3f} on {result.n} images ({result.skipped} skipped)")
+        print(f"accuracy {result.accuracy:.3f} on {_scope_text(result)} of {args.data_dir} ({result.skipped} skipped)")
         for name, stats in result.per_class.items():
-            print(f"  {name:>12}: recall {stats['recall']:.3f}, precision {stats['precision']:.3f}, n {stats['n']}")
+            if stats["n"]:
+                print(f"  {name:>12}: recall {stats['recall']:.3f}, precision {stats['precision']:.3f}, n {stats['n']}")
+            else:
+                print(f"  {name:>12}: no images")
+        if args.plot:
+            print(f"confusion matrix: {args.plot}")
     return 0
+
+
+def _scope_text(result) -> str:
+    if result.scope == "held-out":
+        return f"the model's held-out block: {result.n} of {result.folder_images} images"
+    return f"every image: {result.n}"

@@ -110,14 +110,17 @@ def block_split(
 
     ``test_blocks`` blocks per class, chosen with ``seed``, are the test set;
     the other blocks train, less ``gap`` files on each side of a test block
-    (neighbouring files are neighbouring video frames). ``train_per_class``
+    (neighbouring files are neighbouring video frames; see :func:`widest_gap`
+    for a class too small for the whole gap). ``train_per_class``
     keeps that many training images, evenly spaced over the training blocks.
-    ``labels`` must list each class's files in recording order.
+    ``labels`` must list each class's files in recording order. The smallest
+    class that splits has ``n_blocks`` images.
     """
     if not 0 <= test_blocks < n_blocks:
         raise VisionError(f"test_blocks must be in 0..{n_blocks - 1}, got {test_blocks}")
     rng = np.random.default_rng(seed)
-    return _split(labels, n_blocks, lambda name: rng.choice(n_blocks, size=test_blocks, replace=False), train_per_class, gap)
+    held = {name: rng.choice(n_blocks, size=test_blocks, replace=False) for name in sorted(set(labels))}
+    return _split(labels, n_blocks, held, _gaps(labels, n_blocks, {n: [b] for n, b in held.items()}, gap), train_per_class)
 
 
 def block_folds(
@@ -126,40 +129,71 @@ def block_folds(
     """Stratified k-fold cross-validation over the blocks of :func:`block_split`.
 
     Fold ``f`` tests on block ``f`` of every class and trains on the others,
-    less ``gap`` files each side of it, so every image is tested exactly once
-    and never beside its own neighbouring video frames. (scikit-learn's
-    ``StratifiedKFold(shuffle=False)`` makes the same contiguous folds, without the gap.)
+    less ``gap`` files each side of it (narrowed for a small class: see
+    :func:`widest_gap`), so every image is tested exactly once and never beside
+    its own neighbouring video frames. (scikit-learn's
+    ``StratifiedKFold(shuffle=False)`` makes the same contiguous folds, without
+    the gap.) The smallest class that folds has ``n_folds`` images.
     """
     if n_folds < 2:
         raise VisionError(f"cross-validation needs at least 2 folds, got {n_folds}")
-    return [_split(labels, n_folds, lambda name, f=f: np.array([f]), train_per_class, gap) for f in range(n_folds)]
+    names = sorted(set(labels))
+    gaps = _gaps(labels, n_folds, {name: [np.array([f]) for f in range(n_folds)] for name in names}, gap)
+    return [_split(labels, n_folds, {name: np.array([f]) for name in names}, gaps, train_per_class) for f in range(n_folds)]
 
 
-def _split(labels, n_blocks: int, test_blocks_of, train_per_class: int | None, gap: int) -> Split:
-    """Per class in file order: ``n_blocks`` blocks, ``test_blocks_of(name)`` held out, a ``gap`` around them."""
+def widest_gap(n_images: int, n_blocks: int, held_sets: list[np.ndarray], gap: int) -> int:
+    """The widest gap, at most ``gap``, that leaves training images beside every set of held-out blocks.
+
+    A class of ``n_images`` files in ``n_blocks`` blocks keeps the whole gap
+    when it can; a smaller class (a harvested folder of a few distinct
+    pictures) gets a narrower one rather than no training images, down to 0
+    (with ``n_images >= n_blocks`` there is always a block left to train on).
+    """
+    blocks = np.array_split(np.arange(n_images), n_blocks)
+    for width in range(gap, 0, -1):
+        if all((~_excluded(blocks, held, width, n_images)).any() for held in held_sets):
+            return width
+    return 0
+
+
+def _excluded(blocks: list[np.ndarray], held: np.ndarray, gap: int, n_images: int) -> np.ndarray:
+    """Files of one class that do not train: the held-out blocks and ``gap`` files each side of them."""
+    excluded = np.zeros(n_images, bool)
+    for b in held:
+        excluded[max(0, blocks[b][0] - gap) : blocks[b][-1] + gap + 1] = True
+    return excluded
+
+
+def _gaps(labels, n_blocks: int, held_sets: dict[str, list[np.ndarray]], gap: int) -> dict[str, int]:
+    """Each class's gap (:func:`widest_gap`), logging the classes whose gap was narrowed."""
+    counts = {name: int(np.sum(np.asarray(labels) == name)) for name in held_sets}
+    for name, count in counts.items():
+        if count < n_blocks:
+            raise VisionError(f"class {name!r} has {count} images, fewer than {n_blocks} blocks")
+    gaps = {name: widest_gap(counts[name], n_blocks, sets, gap) for name, sets in held_sets.items()}
+    narrowed = [f"{name} ({counts[name]} images): {width}" for name, width in gaps.items() if width < gap]
+    if narrowed:
+        log.warning("gap between test and training files narrowed from %d for small classes: %s", gap, ", ".join(narrowed))
+    return gaps
+
+
+def _split(labels, n_blocks: int, held: dict[str, np.ndarray], gaps: dict[str, int], train_per_class: int | None) -> Split:
+    """Per class in file order: ``n_blocks`` blocks, ``held[name]`` held out, ``gaps[name]`` files around them."""
     labels_arr = np.asarray(labels)
     train: list[np.ndarray] = []
     test: list[np.ndarray] = []
     for name in sorted(set(labels)):
         members = np.flatnonzero(labels_arr == name)
-        if len(members) < n_blocks:
-            raise VisionError(f"class {name!r} has {len(members)} images, fewer than {n_blocks} blocks")
         blocks = np.array_split(np.arange(len(members)), n_blocks)
-        held = np.zeros(len(members), bool)
-        excluded = np.zeros(len(members), bool)
-        for b in test_blocks_of(name):
-            held[blocks[b]] = True
-            excluded[max(0, blocks[b][0] - gap) : blocks[b][-1] + gap + 1] = True
-        pool = np.flatnonzero(~excluded)
-        if not len(pool) and train_per_class != 0:
-            raise VisionError(
-                f"class {name!r} has no training images left: {len(members)} images in {n_blocks} blocks, "
-                f"less the test block and {gap} files each side of it"
-            )
+        is_held = np.zeros(len(members), bool)
+        for b in held[name]:
+            is_held[blocks[b]] = True
+        pool = np.flatnonzero(~_excluded(blocks, held[name], gaps[name], len(members)))
         if train_per_class is not None:
             if train_per_class > len(pool):
                 raise VisionError(f"class {name!r} has {len(pool)} training images, fewer than {train_per_class} asked for")
             pool = pool[np.round(np.linspace(0, len(pool) - 1, train_per_class)).astype(int)] if train_per_class else pool[:0]
         train.append(members[pool])
-        test.append(members[held])
+        test.append(members[is_held])
     return Split(np.sort(np.concatenate(train)), np.sort(np.concatenate(test)))

@@ -29,6 +29,10 @@ class Evaluation:
     confusion: list[list[int]]
     classes: list[str]
     skipped: int = 0
+    #: What was scored (:data:`SCOPES`): "all" images given, or the model's "held-out" block of a folder.
+    scope: str = "all"
+    #: Readable images in the folder the frames came from (None when not from a folder).
+    folder_images: int | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -38,6 +42,8 @@ class Evaluation:
             "confusion": self.confusion,
             "classes": self.classes,
             "skipped": self.skipped,
+            "scope": self.scope,
+            "folder_images": self.folder_images,
         }
 
 
@@ -137,7 +143,7 @@ def train_classifier(
     """Train on ``data_dir/<class>/<image>`` less ``test_blocks`` held-out blocks per class (see :func:`block_split`).
 
     The model records the split (parameters and held-out file names), so
-    :func:`evaluate_folder` later scores the same held-out block. With
+    ``evaluate_folder(..., scope="held-out")`` later scores the same held-out block. With
     ``test_blocks=0`` it trains on every image; ``folds`` (with
     ``test_blocks=0`` only) first cross-validates the same recipe over that
     many blocks per class (:func:`block_folds`). ``params`` go to
@@ -203,23 +209,44 @@ def cross_validate(folder: ImageFolder, folds: list[Split], recipe: dict, progre
 
 
 def held_out(model: TerrainClassifier, folder: ImageFolder) -> list[int]:
-    """Indices of ``folder`` the model recorded as held out; all indices when it recorded none
-    or none of its held-out files are in this folder."""
+    """Indices of ``folder`` the model recorded as its held-out block (empty when none is there)."""
     recorded = set(model.training_.get("test_files") or ())
-    chosen = [i for i in range(len(folder.paths)) if folder.relative(i) in recorded]
-    return chosen or list(range(len(folder.paths)))
+    return [i for i in range(len(folder.paths)) if folder.relative(i) in recorded]
 
 
-def evaluate_folder(model: TerrainClassifier, data_dir: str | Path, progress: bool = False) -> Evaluation:
-    """Score a model on a labelled folder: its recorded held-out block where present, else every image."""
+#: What :func:`evaluate_folder` scored: every image of the folder, or the model's recorded held-out block.
+SCOPES = ("all", "held-out")
+
+
+def evaluate_folder(
+    model: TerrainClassifier, data_dir: str | Path, progress: bool = False, scope: str = "all"
+) -> Evaluation:
+    """Score a model on a labelled folder: every image (``scope="all"``), or only the held-out
+    block the model recorded at training (``scope="held-out"``, for the folder it trained on).
+
+    The result's ``scope`` says which; a folder the model never saw is always scored whole.
+    """
+    if scope not in SCOPES:
+        raise VisionError(f"scope must be one of {', '.join(SCOPES)}, got {scope!r}")
     folder = load_image_folder(data_dir)
-    indices = held_out(model, folder)
+    recorded = model.training_.get("test_files") or []
+    own_folder = model.training_.get("data_dir") == str(Path(data_dir).resolve())
+    if scope == "held-out":
+        if not recorded:
+            raise VisionError("the model recorded no held-out block (it trained on every image): evaluate the whole folder instead")
+        indices = held_out(model, folder)
+        if not indices:
+            raise VisionError(f"none of the model's {len(recorded)} held-out files is in {data_dir}: "
+                              "--held-out is for the folder the model trained on")
+        if len(indices) < len(recorded):
+            log.warning("%d of the model's %d held-out files are missing from %s", len(recorded) - len(indices), len(recorded), data_dir)
+    else:
+        indices = list(range(len(folder.paths)))
+        if own_folder:
+            held = "--held-out scores only its held-out block" if recorded else "it held out no images"
+            log.warning("%s is the folder the model trained on: this score includes its training images (%s)", data_dir, held)
     unknown = sorted(set(folder.labels[i] for i in indices) - set(model.classes_))
     if unknown:
         log.warning("classes the model does not know count as wrong: %s", ", ".join(unknown))
-    if not indices:
-        raise VisionError(f"no images to evaluate in {data_dir}")
-    if not model.training_.get("test_files") and model.training_.get("data_dir") == str(Path(data_dir).resolve()):
-        log.warning("the model trained on every image of %s: this accuracy is on its own training images", data_dir)
     result = evaluate(model, [folder.paths[i] for i in indices], [folder.labels[i] for i in indices], progress)
-    return replace(result, skipped=folder.skipped)
+    return replace(result, skipped=folder.skipped, scope=scope, folder_images=len(folder.paths))
