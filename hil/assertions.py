@@ -492,7 +492,8 @@ def check_loop_period(ctx: _Context, loop: dict[str, float | None]) -> Check | N
         return None
     lo_p, hi_p = bounds
     got = loop["period_ms"]
-    return Check("loop period", got is not None and lo_p <= got <= hi_p, f"median {got} ms, bounds [{lo_p:g}, {hi_p:g}]")
+    shown = "none" if got is None else f"{got:.2f}"
+    return Check("loop period", got is not None and lo_p <= got <= hi_p, f"median {shown} ms, bounds [{lo_p:g}, {hi_p:g}]")
 
 
 def check_loop_jitter(ctx: _Context, loop: dict[str, float | None]) -> Check | None:

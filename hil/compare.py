@@ -268,10 +268,12 @@ def plot(comparison: Comparison, path: Path) -> Path:
 
 def format_table(comparison: Comparison) -> str:
     lines = [f"{comparison.scenario}: energy per metre over the same {comparison.adaptive.distance_m:.2f} m"]
-    lines.append(f"{'table':<9} {'course J/m':>10} " + " ".join(f"{s.terrain:>14}" for s in comparison.adaptive.segments))
+    gait_w = max(len(s.gait) for run in comparison.runs for s in run.segments)  # whole names: "tetrapod", not "tetrap"
+    width = max(8 + gait_w, *(len(s.terrain) for s in comparison.adaptive.segments))
+    lines.append(f"{'table':<9} {'course J/m':>10} " + " ".join(f"{s.terrain:>{width}}" for s in comparison.adaptive.segments))
     for run in comparison.runs:
-        cells = [f"{s.energy_J_per_m:7.1f} {s.gait[:6]:>6}" if s.energy_J_per_m else f"{'-':>14}" for s in run.segments]
-        lines.append(f"{run.table:<9} {run.energy_J_per_m:10.1f} " + " ".join(f"{c:>14}" for c in cells))
+        cells = [f"{s.energy_J_per_m:7.1f} {s.gait:>{gait_w}}" if s.energy_J_per_m else "-" for s in run.segments]
+        lines.append(f"{run.table:<9} {run.energy_J_per_m:10.1f} " + " ".join(f"{c:>{width}}" for c in cells))
     lines.append(f"saving of adaptive over the best fixed gait ({comparison.best_fixed.table}): {comparison.saving:.1%}")
     return "\n".join(lines)
 

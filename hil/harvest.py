@@ -12,7 +12,11 @@ terrains), past the end of the course, or not covered by marks are skipped;
 so are byte-identical repeats of a frame. The scenario (segment lengths and
 terrains) is the one stored in the capture.
 
-Exit codes: 0 images written; 1 a capture cannot be used (one line on stderr).
+A capture that cannot give labelled frames (no camera, no truth or marks,
+unreadable) is skipped with one line on stderr saying why, and the others are
+harvested.
+
+Exit codes: 0 images written; 1 no capture gave an image (one line on stderr each).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import base64
 import binascii
 import hashlib
 import json
+import sys
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,10 +58,13 @@ class HarvestReport:
     near_boundary: int = 0
     unlabelled: int = 0
     duplicates: int = 0
+    #: (capture, reason) of each capture left out whole.
+    skipped_captures: tuple[tuple[str, str], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {"written": dict(sorted(self.written.items())), "total": sum(self.written.values()),
-                "near_boundary": self.near_boundary, "unlabelled": self.unlabelled, "duplicates": self.duplicates}
+                "near_boundary": self.near_boundary, "unlabelled": self.unlabelled, "duplicates": self.duplicates,
+                "skipped_captures": [{"capture": c, "reason": r} for c, r in self.skipped_captures]}
 
 
 def _body_x_from_truth(capture: Any, times_ns: np.ndarray) -> np.ndarray | None:
@@ -149,15 +157,21 @@ def harvest_capture(path: Path, out: Path, ahead_m: float = AHEAD_M, margin_m: f
 
 
 def harvest(paths: list[Path], out: Path, ahead_m: float = AHEAD_M, margin_m: float = MARGIN_M) -> HarvestReport:
-    """Harvest several captures into one folder (identical frames written once)."""
+    """Harvest several captures into one folder (identical frames written once); a capture that
+    cannot be used is left out with its reason (``skipped_captures``), the others harvested."""
     total: Counter[str] = Counter()
     near = unlabelled = duplicates = 0
     seen: set[str] = set()
+    skipped: list[tuple[str, str]] = []
     for path in paths:
-        r = harvest_capture(path, out, ahead_m, margin_m, seen)
+        try:
+            r = harvest_capture(path, out, ahead_m, margin_m, seen)
+        except HarvestError as exc:
+            skipped.append((str(path), str(exc)))
+            continue
         total.update(r.written)
         near, unlabelled, duplicates = near + r.near_boundary, unlabelled + r.unlabelled, duplicates + r.duplicates
-    return HarvestReport(dict(total), near, unlabelled, duplicates)
+    return HarvestReport(dict(total), near, unlabelled, duplicates, tuple(skipped))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -177,11 +191,14 @@ def _main(args: argparse.Namespace) -> int:
     if args.ahead < 0 or args.margin < 0:
         raise HarvestError("--ahead and --margin must be ≥ 0")
     report = harvest(args.captures, args.out, args.ahead, args.margin)
+    for _, reason in report.skipped_captures:
+        print(f"amos-hil harvest: skipped {reason}", file=sys.stderr)
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))
     else:
         per_class = ", ".join(f"{c} {n}" for c, n in sorted(report.written.items())) or "none"
         print(f"wrote {sum(report.written.values())} image(s) into {args.out}: {per_class}; skipped "
               f"{report.near_boundary} near a boundary, {report.unlabelled} off the course or unmarked, "
-              f"{report.duplicates} repeated")
+              f"{report.duplicates} repeated" + (f"; {len(report.skipped_captures)} capture(s) skipped"
+                                                  if report.skipped_captures else ""))
     return 0 if report.written else 1

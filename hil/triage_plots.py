@@ -99,7 +99,12 @@ def plot_timeline(run: RunData, miss_list: list[dict[str, Any]], path: Path) -> 
         ax_t.set_yticks(range(len(order)), order)
         ax_t.set_ylim(-0.6, len(order) - 0.4)
     ax_t.set_ylabel("terrain")
-    ax_t.legend(loc="upper left", fontsize=7, ncol=4, framealpha=0.8)
+    if ax_t.get_legend_handles_labels()[0]:
+        ax_t.legend(loc="upper left", fontsize=7, ncol=4, framealpha=0.8)
+    else:  # no camera and no truth: nothing to draw, said in the panel (not a matplotlib warning)
+        ax_t.set_yticks([])
+        ax_t.text(0.5, 0.5, "no terrain: the capture has no camera classifications and no ground truth",
+                  transform=ax_t.transAxes, ha="center", va="center", fontsize=9, color="0.4")
     title = run.metadata.get("scenario", "") or run.capture.path.stem
     ax_t.set_title(f"{title}: terrain, selected c and current")
 

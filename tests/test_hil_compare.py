@@ -75,6 +75,21 @@ def test_the_saving_is_against_the_best_fixed_gait_and_its_check_can_fail() -> N
     assert not failed.passed and "saving 15.0%, need ≥ 20.0%" in failed.detail
 
 
+def test_the_table_names_each_gait_whole_in_aligned_columns() -> None:
+    """Issue 23: the compare table cut "tetrapod" to "tetrap"."""
+    from hil.compare import format_table
+
+    def run(table: str, gait: str, joules: float) -> RunEnergy:
+        return RunEnergy(table, (SegmentEnergy("gravel", gait, joules / 2, 2.0, joules), SegmentEnergy("grass", "tripod", 150.0, 1.0, 150.0)))
+
+    comparison = Comparison("fig12b", (run("adaptive", "tetrapod", 500), run("tripod", "tripod", 560),
+                                       run("tetrapod", "tetrapod", 520), run("wave", "wave", 600)))
+    lines = format_table(comparison).splitlines()
+    assert "tetrap " not in "\n".join(lines) and "250.0 tetrapod" in lines[2]
+    header, *rows = lines[1:6]
+    assert {len(row) for row in rows} == {len(header)}  # every column aligned under its terrain
+
+
 def test_compare_cli_json_without_a_camera_adaptive_is_the_tripod(tmp_path: Path) -> None:
     """No camera: the adaptive stack never leaves the table's default (tripod), so it must equal the
     fixed tripod over the same stretch, and the wave and tetrapod cost more on sand's neighbour floor."""

@@ -28,8 +28,8 @@ def test_encode_wrong_count_is_one_line_error(capsys):
     assert err.count("\n") == 1 and "19 commands" in err
 
 
-@pytest.mark.timeout(30)
-def test_read_against_a_pty_board(capsys):
+def _read_from_a_pty_board(*flags: str) -> list[int]:
+    """`amos mboard read PTY --count 3 FLAGS` against a board thread answering REPLY; the requests it saw."""
     master, slave = os.openpty()
     requests = []
 
@@ -43,14 +43,33 @@ def test_read_against_a_pty_board(capsys):
     t = threading.Thread(target=board, daemon=True)
     t.start()
     try:
-        assert main(["mboard", "read", os.ttyname(slave), "--count", "3", "--json"]) == 0
+        assert main(["mboard", "read", os.ttyname(slave), "--count", "3", *flags]) == 0
     finally:
         t.join(5)
         os.close(master)
         os.close(slave)
+    return requests
+
+
+@pytest.mark.timeout(30)
+def test_read_against_a_pty_board(capsys):
+    requests = _read_from_a_pty_board("--json")
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert len(rows) == 3 and rows[0]["raw_hex"] == REPLY[:32].hex()
     assert len(rows[0]["foot"]) == 6 and len(requests) == 3
+
+
+@pytest.mark.timeout(30)
+def test_read_text_shows_sensor_values_with_three_decimals(capsys):
+    """Issue 23: the text lines showed 16-digit floats (0.011764705882352941)."""
+    import re
+
+    _read_from_a_pty_board()
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 4 and lines[-1].startswith("requests=3 replies=3")
+    assert not re.search(r"\d\.\d{4,}", "\n".join(lines)), lines[0]
+    assert re.search(r" foot=\[(\d\.\d{3},){5}\d\.\d{3}\] ", lines[0]) and re.search(r"current_A=-?\d+\.\d{3} ", lines[0])
+    assert f"raw_hex={REPLY[:32].hex()}" in lines[0]
 
 
 def test_read_missing_port_is_one_line_error(capsys):

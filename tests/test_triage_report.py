@@ -79,8 +79,9 @@ def _truth(step: int, robot) -> dict:
 
 
 def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, truth=True,
-               assertions=None, steps=STEPS) -> dict:
-    """Record a lockstep run to ``path``; returns what was injected (for the checks)."""
+               assertions=None, steps=STEPS, camera=True) -> dict:
+    """Record a lockstep run to ``path`` (``camera=False``: no camera frames, no classifications);
+    returns what was injected (for the checks)."""
     course = parse_course(SCENARIO)
     robot, board, encoder = Robot(course, seed=1), BoardProtocol(), SensorEncoder(1)
     selector = GaitSelector(load_gait_table(), hysteresis_frames=2)
@@ -100,7 +101,7 @@ def record_run(path: Path, *, miss_frames=MISS_FRAMES, error_steps=ERROR_STEPS, 
                                      "reason": "start"}, 0)
         for step in range(steps):
             t = step * int(CONTROL_PERIOD_S * 1e9)
-            if step % 4 == 0:
+            if camera and step % 4 == 0:
                 frame = step // 4
                 view = CameraView(step, state.x_m + CAMERA_AHEAD_M, state.speed_m_s,
                                   course.terrain_at(state.x_m + CAMERA_AHEAD_M).terrain)
@@ -340,3 +341,37 @@ def test_odd_field_types_do_not_break_triage(tmp_path):
     assert s["first_step"] == 1 and s["steps"] == 119 and s["faults"]["link_errors"] == 1 and s["faults"]["link_counters"] is None
     assert [m["classified"] for m in s["misses"]] == ["sand"]
     assert (tmp_path / "r" / "summary.md").is_file()
+
+
+def test_harvest_skips_a_capture_without_camera_with_one_line_and_harvests_the_rest(tmp_path):
+    """Issue 23: `amos-hil harvest runs/*/capture.mcap` aborted and wrote nothing when one capture had no camera."""
+    blind, seeing = tmp_path / "blind" / "capture.mcap", tmp_path / "seeing" / "capture.mcap"
+    blind.parent.mkdir()
+    seeing.parent.mkdir()
+    record_run(blind, camera=False)
+    record_run(seeing)
+    out = tmp_path / "harvest"
+    done = subprocess.run([sys.executable, "-m", "hil", "harvest", str(blind), str(seeing), "--out", str(out), "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines() == [f"amos-hil harvest: skipped {blind}: no camera frames (/camera/image): "
+                                        "record the run with a camera"]
+    report = json.loads(done.stdout)
+    assert report["skipped_captures"] == [{"capture": str(blind), "reason": done.stderr.split("skipped ", 1)[1].strip()}]
+    assert report["total"] > 0 and sum(1 for _ in out.glob("*/*.jpg")) == report["total"]
+    # nothing usable at all: exit 1, still one line per capture
+    alone = subprocess.run([sys.executable, "-m", "hil", "harvest", str(blind), "--out", str(tmp_path / "none")],
+                           capture_output=True, text=True, timeout=120)
+    assert alone.returncode == 1 and alone.stderr.count("\n") == 1 and "no camera frames" in alone.stderr
+
+
+def test_triage_of_a_capture_without_camera_or_truth_writes_no_warning(tmp_path):
+    """Issue 23: matplotlib's "No artists with labels found to put in legend" leaked into triage's stderr."""
+    path = tmp_path / "capture.mcap"
+    record_run(path, camera=False, truth=False)
+    done = subprocess.run([sys.executable, "-m", "hil", "triage", str(path), "--out", str(tmp_path / "report")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""
+    with Image.open(tmp_path / "report" / "timeline.png") as image:
+        assert image.width > 400

@@ -144,3 +144,17 @@ def test_evaluate_json_into_a_closed_pipe_ends_quietly(folder, tmp_path):
     finally:
         os.close(write)
     assert proc.returncode == EXIT_BROKEN_PIPE and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_no_progress_bars_into_a_stderr_that_is_not_a_terminal(folder, tmp_path):
+    """Issue 23: tqdm bars were written into CI logs; on a pipe stderr holds only the log lines."""
+    import subprocess
+    import sys
+
+    model = tmp_path / "m.npz"
+    for argv in (["train", str(folder), "--out", str(model), "--train-per-class", "5", "--vocabulary-size", "12"],
+                 ["evaluate", str(model), str(folder)]):
+        done = subprocess.run([sys.executable, "-m", "amos", "vision", *argv], capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert "\r" not in done.stderr and "img/s" not in done.stderr and "it/s" not in done.stderr, done.stderr
+        assert all(line.startswith("WARNING ") for line in done.stderr.splitlines()), done.stderr

@@ -40,12 +40,25 @@ def _read(args: argparse.Namespace) -> int:
             if args.json:
                 print(json.dumps(row))
             else:
-                print(" ".join(f"{k}={v}" for k, v in row.items()))
+                print(" ".join(f"{k}={_text(v)}" for k, v in row.items()))
         c = link.counters
     if not args.json:
         print(f"requests={c.requests} replies={c.replies} resyncs={c.resyncs} "
               f"timeouts={c.timeouts} bytes_dropped={c.bytes_dropped}")
     return 0
+
+
+#: Decimals of a sensor value in the text output (the board's 8-bit readings need no more; --json keeps all).
+TEXT_DECIMALS = 3
+
+
+def _text(value) -> str:
+    """A reply field for people: floats to TEXT_DECIMALS decimals, lists comma-separated in brackets."""
+    if isinstance(value, float):
+        return f"{value:.{TEXT_DECIMALS}f}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_text(v) for v in value) + "]"
+    return str(value)
 
 
 def _encode(args: argparse.Namespace) -> int:

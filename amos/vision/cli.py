@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from amos.vision.options import FEATURES, KERNELS
@@ -69,6 +70,14 @@ def register(subparsers) -> None:
     experiments.set_defaults(func=_experiments)
 
 
+def _bars() -> bool:
+    """Progress bars only on a terminal: a CI log or a bench run's captured stderr gets none."""
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
 def _experiments(args: argparse.Namespace) -> int:
     from amos.experiments.cli import run_cli
 
@@ -88,7 +97,7 @@ def _train(args: argparse.Namespace) -> int:
     check_writable(args.out)  # before the training, not after it
     split = {"test_blocks": 0, "folds": args.folds} if args.all else {}
     model, report = train_classifier(
-        args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=True, **split, **params
+        args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=_bars(), **split, **params
     )
     model.save(args.out)
     if args.json:
@@ -122,7 +131,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from amos.vision.training import evaluate_folder
 
     scope = "held-out" if args.held_out else "all"
-    result = evaluate_folder(load_model(args.model), args.data_dir, progress=not args.json, scope=scope)
+    result = evaluate_folder(load_model(args.model), args.data_dir, progress=_bars(), scope=scope)
     if args.plot:
         from amos.vision.confusion_plot import plot_confusion
 
