@@ -1,3 +1,5 @@
 """amos: the AMOS II hexapod's production stack (vision, control, MBoard link)."""
 
-__version__ = "0.1.0"
+from amos.version import version as _version
+
+__version__ = _version()

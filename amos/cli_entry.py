@@ -76,9 +76,24 @@ def _document_exit_codes(parser: argparse.ArgumentParser, epilog: str) -> None:
                 _document_exit_codes(sub, epilog)
 
 
+class VersionAction(argparse.Action):
+    """``--version``: the amos version and git commit (looked up only when asked), then exit 0."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS, **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="print the amos version and git commit, then exit")
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from amos.version import version_line
+
+        print(version_line(parser.prog))
+        parser.exit()
+
+
 def build_parser(program: Program) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=program.prog, description=program.description, formatter_class=HelpFormatter)
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (anywhere on the line)")
+    parser.add_argument("--version", action=VersionAction)
     sub = parser.add_subparsers(dest="command", required=True)
     for name in program.command_modules:
         importlib.import_module(name).register(sub)

@@ -3,4 +3,9 @@
 It must not import `amos`: it implements the board side of the protocol itself.
 """
 
-__version__ = "0.1.0"
+from importlib import metadata as _metadata
+
+try:  # the "amos" distribution ships the emulator; its version lives in pyproject.toml only
+    __version__ = _metadata.version("amos")
+except _metadata.PackageNotFoundError:
+    __version__ = "0+unknown"

@@ -19,6 +19,7 @@ import os
 import select
 import sys
 
+from emulator import __version__
 from emulator.errors import EmulatorError
 
 PROG = "amos-emulator"
@@ -61,6 +62,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, set[str]]:
         prog=PROG, description=__doc__.splitlines()[0], epilog=EPILOG, formatter_class=HelpFormatter
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (anywhere on the line)")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}",
+                        help="print the version, then exit")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
@@ -87,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     verbose = any(a in VERBOSE_FLAGS for a in argv[:cut])
     argv = [a for a in argv[:cut] if a not in VERBOSE_FLAGS] + argv[cut:]
     parser, commands = build_parser()
-    if not argv or (argv[0] not in commands and argv[0] not in ("-h", "--help")):
+    if not argv or (argv[0] not in commands and argv[0] not in ("-h", "--help", "--version")):
         argv.insert(0, DEFAULT_COMMAND)
     try:
         try:

@@ -30,6 +30,12 @@ def cycle_labels(n: int, cycles: Sequence[Cycle], outside: str = "") -> np.ndarr
     return label
 
 
+def cycle_counts(cycles: Sequence[Cycle]) -> str:
+    """"12 cycles: 8 tripod, 3 wave, 1 unknown" (most first), for people, not a Python dict."""
+    counts = Counter(c.gait for c in cycles).most_common()
+    return f"{len(cycles)} cycles" + (": " + ", ".join(f"{n} {gait}" for gait, n in counts) if counts else "")
+
+
 def plot_gait_diagram(
     contact: np.ndarray,
     path: str | Path,
@@ -84,9 +90,8 @@ def plot_gait_diagram(
     handles = [Patch(color=c, label=g) for g, c in GAIT_COLOURS.items()] + [Patch(color=_NO_CYCLE, label="no cycle")]
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, title="swing bars",
               title_fontsize=7)
-    counts = dict(Counter(c.gait for c in cycles))
-    ax.set_title(f"{title}  ({len(cycles)} cycles {counts})" if title else f"{len(cycles)} cycles {counts}",
-                 fontsize=9)
+    counted = cycle_counts(cycles)
+    ax.set_title(f"{title}  ({counted})" if title else counted, fontsize=9)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=100)

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from amos.capture import TOPICS, CaptureError, Recorder, read_capture
+from amos.version import build_info
 
 STEP_NS = 37_200_000
 TINY_JPEG = bytes.fromhex("ffd8ffe000104a46494600010100000100010000ffd9")

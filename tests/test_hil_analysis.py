@@ -172,6 +172,17 @@ def test_gait_diagram_png(tmp_path) -> None:
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_gait_diagram_title_counts_cycles_in_words() -> None:
+    """Issue 23: the title showed a Python dict ({'tripod': 7})."""
+    from hil.gait_diagram import cycle_counts
+
+    tripod = analyze(synthesize(controller_phases(29.3), 29.3, 8, 4)).cycles
+    wave = analyze(synthesize(controller_phases(75.3), 75.3, 5, 10)).cycles
+    text = cycle_counts(list(tripod) + list(wave))
+    assert text == f"{len(tripod) + len(wave)} cycles: {len(tripod)} tripod, {len(wave)} wave" and len(tripod) > len(wave) > 0
+    assert "{" not in text and cycle_counts([]) == "0 cycles"
+
+
 def test_gaits_are_the_three_labels() -> None:
     assert GAITS == ("tripod", "tetrapod", "wave")
 

@@ -34,6 +34,7 @@ from mcap.records import Channel, Schema
 from mcap.writer import CompressionType, Writer
 
 from amos.capture.errors import CaptureError, CaptureWriteError
+from amos.version import build_info
 from amos.capture.records import COMPRESSED_IMAGE, ImageRecord, Record, Time, TopicSpec
 
 log = logging.getLogger(__name__)
@@ -86,7 +87,8 @@ def _write_error(path: Path, exc: BaseException) -> CaptureWriteError:
 class Recorder:
     """Write an MCAP capture: ``register`` topics, ``write`` messages, ``close`` (or use ``with``).
 
-    ``metadata`` (str → str) is stored as the metadata record named "amos".
+    ``metadata`` (str → str) is stored as the metadata record named "amos", with the amos version
+    and git commit (``amos.version.build_info``) unless it names its own.
     compress: zstd chunks (default); False writes them uncompressed.
     """
 
@@ -125,7 +127,7 @@ class Recorder:
         self._definitions: list[Schema | Channel] = []
         try:
             self._writer.start(profile="", library="amos")
-            self._writer.add_metadata(METADATA_NAME, dict(metadata))
+            self._writer.add_metadata(METADATA_NAME, build_info() | dict(metadata))  # which code wrote it
         except OSError as exc:
             self._file_close()
             raise _write_error(self.path, exc) from exc

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-import amos
+from amos.version import build_info
 from amos.camera import open_camera
 from amos.capture import CaptureError, CaptureLogHandler, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
 from amos.capture.live import LiveView, parse_live_address
@@ -83,7 +83,7 @@ def run_metadata(config: RunConfig, table_source: str) -> dict[str, str]:
 
     meta = {
         "scenario": config.scenario,
-        "amos_version": amos.__version__,
+        **build_info(),  # amos_version, amos_commit
         "python": platform.python_version(),
         "numpy": np.__version__,
         "opencv": cv2.__version__,
