@@ -49,7 +49,7 @@ def test_capture_opens_with_the_mcap_reader_and_holds_the_topics(tmp_path):
         # About one chunk per second of log time: 100 steps = 3.7 s.
         assert 3 <= summary.statistics.chunk_count <= 6
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
-        assert meta["amos"] == {"scenario": "unit", "model": "none"}
+        assert meta["amos"] == {"scenario": "unit", "model": "none"} | build_info()  # which code wrote it
         images = [json.loads(m.data) for _, ch, m in reader.iter_messages(topics=["/camera/image"])]
     assert len(images) == 10
     assert images[1]["timestamp"] == {"sec": 0, "nsec": 10 * STEP_NS} and images[1]["format"] == "jpeg"
