@@ -72,6 +72,7 @@ from hil.runner_processes import (
     RunnerError,
     run_stack_process,
 )
+from hil.report_html import KEEP, publish_run
 from hil.runner_report import BenchResult, checks_record, draw_diagram, format_table
 from hil.scenario import Scenario, load_scenario
 
@@ -215,8 +216,9 @@ def _rig_run(scenario: Scenario, rig: Rig, args: list[str], phases: dict[str, fl
 
 
 def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Path | None, data: Path | None,
-                  phases: dict[str, float], stop_at_m: float | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Start the emulator, run the stack against it (until the body reaches stop_at_m); (summary, truth)."""
+                  phases: dict[str, float], stop_at_m: float | None = None
+                  ) -> tuple[dict[str, Any], list[dict[str, Any]], Path]:
+    """Start the emulator, run the stack against it (until the body reaches stop_at_m); (summary, truth, truth file)."""
     emulator = None
     try:
         emulator, link_args = _start_emulator(scenario, run_dir, model, data, phases)
@@ -228,7 +230,7 @@ def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Pat
             if cpu is not None:
                 phases["emulator_cpu_s"] = cpu
             emulator.stop()
-    return summary, read_truth(emulator.truth)
+    return summary, read_truth(emulator.truth), emulator.truth
 
 
 def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
@@ -286,6 +288,7 @@ def run_scenario(
     operator: Operator | None = None,
     live: str | None = None,
     stop_at_m: float | None = None,
+    keep: str = "all",
 ) -> BenchResult:
     """Run one scenario end to end (see the module docstring) and evaluate it.
 
@@ -295,7 +298,8 @@ def run_scenario(
     topics to Foxglove there while it runs (``amos run --live``). stop_at_m
     (emulator only): stop the stack, as Ctrl-C does, once the body has walked
     that far (the run then reads as interrupted; `amos-hil compare` walks a
-    fixed gait only as far as the adaptive run went).
+    fixed gait only as far as the adaptive run went). Afterwards the run's HTML report and the runs
+    index are written (hil.report_html); keep="failed" removes a passed run's capture.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -316,15 +320,24 @@ def run_scenario(
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock, live)
+    if keep not in KEEP:
+        raise RunnerError(f"--keep must be one of {', '.join(KEEP)}, got {keep!r}")
     with BenchLogs() as logs:
+        truth_file = None
         if rig is None:
-            summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases, stop_at_m)
+            summary, truth, truth_file = _emulator_run(scenario, run_dir, args, model, data, phases, stop_at_m)
         else:
             summary, truth = _rig_run(scenario, rig, args, phases), []
         evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,
                                                           (model, data), logs.entries)
-    return BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
-                       {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
+    if truth_file is not None and truth:
+        truth_file.unlink(missing_ok=True)  # the capture holds it (/emulator/truth): no second copy in runs/
+    result = BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
+                         {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
+    t = time.perf_counter()
+    publish_run(result, keep)
+    result.phases["report_s"] = round(time.perf_counter() - t, 3)
+    return result
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -352,7 +365,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path,
                    help=f"terrain image folder <class>/<image> (default ${DATA_ENV}, else ../shared/data/terrain; "
                         "missing: generated textures)")
-    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="folder for run captures (default runs/)")
+    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS,
+                   help="folder for run folders, index.html and the latest link (default runs/)")
+    p.add_argument("--keep", choices=KEEP, default="all",
+                   help="which runs keep their capture: all (default), or failed (a passed run keeps its "
+                        "report, table and pictures, not its capture)")
     p.add_argument("--live", metavar="[HOST:]PORT",
                    help="serve the stack's topics to Foxglove over WebSocket while it runs (host default "
                         "127.0.0.1; 0.0.0.0:PORT serves other machines)")
@@ -372,7 +389,7 @@ def _main(args: argparse.Namespace) -> int:
     try:
         result = run_scenario(args.scenario[0], port=args.port, runs_dir=args.runs, model=args.model,
                               camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
-                              operator=operator, live=args.live)
+                              operator=operator, live=args.live, keep=args.keep)
     except ScenarioSkipped as exc:
         if args.json:
             print(json.dumps({"scenario": exc.scenario, "skipped": exc.reason}, indent=2))

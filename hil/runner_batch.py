@@ -77,7 +77,8 @@ def check_batch(args: argparse.Namespace) -> None:
 
 def child_command(args: argparse.Namespace, scenario: Path) -> list[str]:
     """This `amos-hil run`'s options, for one scenario's own run."""
-    cmd = [sys.executable, "-m", "hil", "run", str(scenario), "--clock", args.clock, "--runs", str(args.runs)]
+    cmd = [sys.executable, "-m", "hil", "run", str(scenario), "--clock", args.clock, "--runs", str(args.runs),
+           "--keep", args.keep]
     for flag, value in (("--port", args.port), ("--camera", args.camera), ("--model", args.model),
                         ("--data", args.data), ("--live", args.live)):
         if value is not None:

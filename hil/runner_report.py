@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from hil.assertions import Evaluation
+from hil.report_html import REPORT_FILE
 from hil.scenario import Scenario
 
 
@@ -92,7 +93,10 @@ def format_table(result: BenchResult) -> str:
         lines += [f"  warning: {w}" for w in result.summary.get("warnings", ()) if "real-time priority" in w]
     lines += ["", "checks:"]
     lines += [f"  {_MARK[c.passed]} {c.name}: {c.detail}" for c in ev.checks]
-    lines += ["", f"capture       {result.capture}", f"gait diagram  {result.diagram}"]
+    kept = "" if Path(result.capture).is_file() else " (not kept: --keep failed)"
+    lines += ["", f"capture       {result.capture}{kept}", f"gait diagram  {result.diagram}"]
+    if (report := Path(result.run_dir) / REPORT_FILE).is_file():
+        lines.append(f"report        {report}")
     return "\n".join(lines)
 
 
