@@ -11,16 +11,15 @@ class's name-sorted files, while the emulator shows the last 20 %.
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import logging
 import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
+
+from filelock import FileLock
 
 from hil.paths import DATA_ENV, MODELS_DIR, SHARED_TERRAIN
 from hil.runner_processes import RunnerError, run_tool
@@ -125,21 +124,10 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
     if model.is_file():
         return model
     model.parent.mkdir(parents=True, exist_ok=True)
-    with _exclusive(model.with_name(f".{model.name}.lock")):
+    with FileLock(model.with_name(f".{model.name}.lock")):  # across processes; released if one dies
         if not model.is_file():
             _train_bench_model(model, images, image_range)
     return model
-
-
-@contextmanager
-def _exclusive(path: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``path`` (created if missing) across processes."""
-    with open(path, "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _train_bench_model(model: Path, images: Path, image_range: str | None) -> None:
