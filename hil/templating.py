@@ -39,6 +39,7 @@ def environment() -> jinja2.Environment:
     )
     env.filters["num"] = num
     env.filters["cell"] = cell
+    env.filters["extract"] = lambda key, mapping: mapping.get(key)  # cols | map("extract", row)
     return env
 
 

@@ -337,124 +337,24 @@ def triage(path: str | Path, out: str | Path | None) -> dict[str, Any]:
     return summary
 
 
-def _row(*cells: Any) -> str:
-    return "| " + " | ".join("" if c is None else str(c) for c in cells) + " |"
-
-
 def markdown(s: dict[str, Any], run: RunData) -> str:
-    """summary.md from the summary dict: one section after another."""
-    lines = _md_header(s, run) + _md_assertions(s["verdict"]) + _md_segments(s) + _md_misses(s)
-    return "\n".join(lines + _md_moments(s) + _md_faults(s)) + "\n"
+    """summary.md from the summary dict (template ``hil/templates/triage.md.j2``)."""
+    from hil.templating import render
 
-
-def _md_header(s: dict[str, Any], run: RunData) -> list[str]:
     v = s["verdict"]
-    lines = [
-        f"# Triage: {Path(s['file']).name}",
-        "",
-        _row("scenario", s["scenario"] or "?"),
-        _row("---", "---"),
-        _row("duration", f"{s['duration_s']} s, {s['steps']} steps"),
-        _row("capture", _lost_text(s["lost"], run)),
-        _row("verdict", "no /hil/assertions" if v is None else ("PASS" if v["passed"] else "FAIL")),
-        _row("stop", s["faults"]["stop_reason"] or "?"),
-        _row("gait (whole run)", f"{s['gait']['gait']} over {s['gait']['cycles']} cycles {s['gait']['labels']}"),
-        "",
-    ]
-    if s["lost"]["filled_steps"]:
-        lines += [f"{s['lost']['filled_steps']} step(s) without a sensor reading (filled with the previous one).", ""]
-    return lines
+    assertions = []
+    for a in (v or {}).get("assertions", ()):
+        assertions.append({"name": a.get("name") or a.get("assertion") or "?",
+                           "result": {True: "pass", False: "**FAIL**", None: "?"}[_passed(a)],
+                           "detail": str(a.get("detail") or a.get("message") or "")})
+    return render("triage.md.j2", s=s, file_name=Path(s["file"]).name, capture_text=_lost_text(s["lost"], run),
+                  cycles_text=_cycles_text(s["gait"]), assertions=assertions, max_miss_frames=MAX_MISS_FRAMES)
 
 
-def _md_assertions(v: dict[str, Any] | None) -> list[str]:
-    if v is None:
-        return []
-    lines = ["## Assertions", "", _row("assertion", "result", "detail"), _row("---", "---", "---")]
-    for a in v["assertions"]:
-        ok = _passed(a)
-        name = a.get("name") or a.get("assertion") or "?"
-        detail = a.get("detail") or a.get("message") or ""
-        lines.append(_row(name, {True: "pass", False: "**FAIL**", None: "?"}[ok], str(detail).replace("|", "/")))
-    lines.append("")
-    if v.get("segments"):
-        cols = ["terrain", "expected_gait", "observed_gait", "settled_cycles", "duty_factor", "energy_J_per_m",
-                "start_s", "stop_s"]
-        lines += ["The bench's segments (cycles after the gait settled):", "", _row(*cols), _row(*["---"] * len(cols))]
-        lines += [_row(*(g.get(k) for k in cols)) for g in v["segments"]]
-        lines.append("")
-    if v.get("transitions"):
-        cols = ["at_s", "from", "to", "latency_cycles", "settle_cycles", "boundary_m"]
-        lines += ["Gait switches:", "", _row(*cols), _row(*["---"] * len(cols))]
-        lines += [_row(*(t.get(k) for k in cols)) for t in v["transitions"]]
-        lines.append("")
-    return lines
-
-
-def _md_segments(s: dict[str, Any]) -> list[str]:
-    lines = ["## Gait diagram", "", f"![gait diagram]({s['outputs'].get('gait_diagram', 'gait.png')})", ""]
-    lines += [
-        "Per stretch of terrain under the body (ground truth; without it, per commanded c), all cycles:",
-        "",
-        _row("#", "terrain", "time (s)", "majority label", "cycles", "expected", "commanded", "c", "current (A)",
-             "J/m"),
-        _row(*["---"] * 10),
-    ]
-    for g in s["segments"]:
-        mark = "" if not g["expected_gait"] or g["expected_gait"] == g["gait"] else " **≠**"
-        lines.append(_row(
-            g["index"], f"{g['terrain']} ({g['group']})", f"{g['start_s']}–{g['stop_s']}", f"{g['gait']}{mark}",
-            g["cycles"], g["expected_gait"] or "", g["commanded_gait"] or "", g["c"], g["mean_current_A"],
-            g.get("energy_J_per_m") or "",
-        ))
-    return lines + ["", "## Terrain, c and current", "", f"![timeline]({s['outputs'].get('timeline', 'timeline.png')})", ""]
-
-
-def _md_misses(s: dict[str, Any]) -> list[str]:
-    c = s["classifications"]
-    lines = ["## Classifier misses", ""]
-    if not c["with_truth"]:
-        lines += [f"{c['count']} classification(s); no ground truth (/emulator/truth) to check them against.", ""]
-    else:
-        lines += [
-            f"{c['misses']} of {c['with_truth']} classification(s) name another terrain than the one under "
-            f"the camera ({c['group_misses']} of them another terrain group, which changes the gait).",
-            "",
-        ]
-    if s["misses"]:
-        lines += [_row("step", "t (s)", "frame", "classified", "truth", "confidence", "image"), _row(*["---"] * 7)]
-        for m in s["misses"][:MAX_MISS_FRAMES]:
-            img = f"[{Path(m['image']).name}]({m['image']})" if m["image"] else ""
-            lines.append(_row(m["step"], m["t_s"], m["frame"], f"{m['classified']} ({m['classified_group']})",
-                              f"{m['truth']} ({m['truth_group']})", m["confidence"], img))
-        shown = [m for m in s["misses"] if m["image"]][:6]
-        if shown:
-            lines += [""] + [f"![step {m['step']}: {m['classified']} ≠ {m['truth']}]({m['image']})" for m in shown]
-        lines.append("")
-    return lines
-
-
-def _md_moments(s: dict[str, Any]) -> list[str]:
-    if not s["outputs"].get("moments"):
-        return []
-    lines = ["## The robot at each failed check and miss", ""]
-    lines += [f"- {m['name']} (t = {m['t_s']} s): ![{m['name']}]({m['file']})" for m in s["outputs"]["moments"]]
-    return lines + [""]
-
-
-def _md_faults(s: dict[str, Any]) -> list[str]:
-    f = s["faults"]
-    lines = ["## Link faults", ""]
-    lines.append(f"{f['link_errors']} failed exchange(s)" + (f": {f['by_kind']}, at most {f['max_consecutive']} in a row, first at step {f['first_error_step']}." if f["link_errors"] else "."))
-    if f["link_counters"]:
-        lines += ["", _row(*f["link_counters"]), _row(*["---"] * len(f["link_counters"])), _row(*f["link_counters"].values())]
-    if f["warnings"]:
-        lines += ["", "Warnings and errors the run reported:", ""]
-        lines += [f"- step {w['step']} [{w['source']}] {w['message']}" for w in f["warnings"][:20]]
-    lines += ["", "## Topics", "", _row("topic", "messages"), _row("---", "---")]
-    lines += [_row(t, n) for t, n in sorted(s["topics"].items())]
-    if s["lost"]["problems"]:
-        lines += ["", "Unreadable records:", ""] + [f"- {p}" for p in s["lost"]["problems"][:20]]
-    return lines
+def _cycles_text(gait: dict[str, Any]) -> str:
+    """"12 cycles: 8 tripod, 4 wave" from the analysis's cycle count and labels (most first)."""
+    labels = sorted(((n, g) for g, n in (gait.get("labels") or {}).items() if n), reverse=True)
+    return f"{gait['cycles']} cycles" + (": " + ", ".join(f"{n} {g}" for n, g in labels) if labels else "")
 
 
 def _text_report(s: dict[str, Any], out: Path | None) -> str:
