@@ -187,7 +187,7 @@ def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path 
     from hil.runner import run_scenario
 
     stop_at = None if reach_m is None else reach_m + REACH_MARGIN_M
-    result = run_scenario(run, runs_dir=work, model=model, data=data, stop_at_m=stop_at)
+    result = run_scenario(run, runs_dir=work, model=model, data=data, stop_at_m=stop_at, report=False)
     obs = _observation(result)
     stopped_there = reach_m is not None and result.evaluation.outcome == "interrupted" and _reach(obs) >= reach_m
     if result.evaluation.outcome != "ok" and not stopped_there:  # a safety stop, or Ctrl-C before the reach

@@ -289,6 +289,7 @@ def run_scenario(
     live: str | None = None,
     stop_at_m: float | None = None,
     keep: str = "all",
+    report: bool = True,
 ) -> BenchResult:
     """Run one scenario end to end (see the module docstring) and evaluate it.
 
@@ -298,8 +299,8 @@ def run_scenario(
     topics to Foxglove there while it runs (``amos run --live``). stop_at_m
     (emulator only): stop the stack, as Ctrl-C does, once the body has walked
     that far (the run then reads as interrupted; `amos-hil compare` walks a
-    fixed gait only as far as the adaptive run went). Afterwards the run's HTML report and the runs
-    index are written (hil.report_html); keep="failed" removes a passed run's capture.
+    fixed gait only as far as the adaptive run went). Afterwards (``report``) the run's HTML report and
+    the runs index are written (hil.report_html); keep="failed" removes a passed run's capture.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -334,9 +335,10 @@ def run_scenario(
         truth_file.unlink(missing_ok=True)  # the capture holds it (/emulator/truth): no second copy in runs/
     result = BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
                          {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
-    t = time.perf_counter()
-    publish_run(result, keep)
-    result.phases["report_s"] = round(time.perf_counter() - t, 3)
+    if report:
+        t = time.perf_counter()
+        publish_run(result, keep)
+        result.phases["report_s"] = round(time.perf_counter() - t, 3)
     return result
 
 
