@@ -345,8 +345,9 @@ def run_scenario(
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", type=Path, nargs="+", metavar="SCENARIO",
-                   help="scenario TOML (hil/scenarios/*.toml); several run one by one, or --jobs at once")
+    p.add_argument("scenario", nargs="+", metavar="SCENARIO",
+                   help="scenario TOML file, or a packaged scenario's name (amos-hil list: fig12a, ...); "
+                        "several run one by one, or --jobs at once")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="with several scenarios: run N at once on the emulator, each with its own emulator "
                         "and stack (default 1)")
@@ -380,8 +381,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from hil.catalog import resolve
+
     if args.jobs < 1:
         raise RunnerError(f"--jobs must be at least 1, got {args.jobs}")
+    args.scenario = [resolve(s) for s in args.scenario]  # a name: the packaged scenario
     if len(args.scenario) > 1:
         from hil.runner_batch import run_batch
 

@@ -92,7 +92,11 @@ MAX_LATE_MS = 60_000.0
 
 
 class ScenarioError(HilError):
-    """A scenario file that cannot be used; the message names the file and key."""
+    """A scenario file that cannot be used; the message names the file and key (also in ``key``)."""
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
 
 
 @dataclass(frozen=True)
@@ -194,7 +198,7 @@ class _Reader:
         self.source = source
 
     def fail(self, key: str, message: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {key}: {message}")
+        return ScenarioError(f"{self.source}: {key}: {message}", key)
 
     def keys(self, table: Any, key: str, allowed: set[str]) -> dict[str, Any]:
         if not isinstance(table, dict):
