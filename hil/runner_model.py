@@ -3,9 +3,11 @@
 Camera images (``[camera] images = "auto"``): the terrain data folder —
 ``$AMOS_TERRAIN_DATA`` or ``--data``, default ../shared/data/terrain — where
 it exists, else textures generated once by ``amos-emulator textures`` into
-``models/textures/``. A terrain model is trained when none exists, one per
-image source (``models/bench-terrain.npz`` for the real images,
-``models/bench-generated.npz`` for the textures): on the first 80 % of each
+``models/terrain-textures/``, of the classes the gait table has a group for
+(those of the real images), so the rig path takes their model too. A terrain
+model is trained when none exists, one per image source
+(``models/bench-terrain.npz`` for the real images,
+``models/bench-textures.npz`` for the textures): on the first 80 % of each
 class's name-sorted files, while the emulator shows the last 20 %.
 """
 
@@ -32,6 +34,9 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 TRAIN_PER_CLASS = 40
 #: Generated textures per class when the real images are absent (the first 80 % train).
 TEXTURES_PER_CLASS = 60
+#: Where they go: the classes of amos.vision.groups.TERRAIN_GROUPS only (an older ``models/textures``
+#: also held mud and fine_gravel, which no gait group takes).
+TEXTURES_DIR = "terrain-textures"
 #: The bench model's parameters (amos.vision.TerrainClassifier); chosen with
 #: benchmarks/hil_model_select.py: see benchmarks/RESULTS-hil.md.
 BENCH_MODEL = {"features": "sift", "max_side": 240}
@@ -79,7 +84,7 @@ def image_source(scenario: Scenario, work: Path = MODELS_DIR, data: Path | None 
     if images == "auto":
         log.warning("no terrain images at %s: using generated textures", folder)
     if images in ("auto", "generated"):
-        return generated_textures(work / "textures", TEXTURES_PER_CLASS)
+        return generated_textures(work / TEXTURES_DIR, TEXTURES_PER_CLASS)
     path = Path(images)
     if not path.is_absolute() and scenario.path is not None:
         path = scenario.path.parent / path
@@ -89,23 +94,25 @@ def image_source(scenario: Scenario, work: Path = MODELS_DIR, data: Path | None 
 
 
 def generated_textures(dest: Path, per_class: int = TEXTURES_PER_CLASS) -> Path:
-    """Labelled textures from `amos-emulator textures` (made once per folder).
+    """Labelled textures from `amos-emulator textures` of every class with a terrain group (made once per folder).
 
     The tool publishes the whole folder at once and keeps another run's copy
     when two make it together, so concurrent first runs are safe.
     """
     if not dest.is_dir():
         log.warning("generating %d terrain textures per class into %s (once)", per_class, dest)
-        run_tool([sys.executable, "-m", "emulator", "textures", "--out", dest, "--per-class", per_class],
-                 "amos-emulator textures")
+        from amos.vision.groups import TERRAIN_GROUPS
+
+        run_tool([sys.executable, "-m", "emulator", "textures", "--out", dest, "--per-class", per_class,
+                  "--classes", ",".join(sorted(TERRAIN_GROUPS))], "amos-emulator textures")
     return dest
 
 
 def default_model(images: Path) -> Path:
     """The bench's model file for an image source (one model per source)."""
     images = Path(images).resolve()
-    if images == (MODELS_DIR / "textures").resolve():
-        name = "generated"
+    if images == (MODELS_DIR / TEXTURES_DIR).resolve():
+        name = "textures"
     elif images == SHARED_TERRAIN.resolve():
         name = "terrain"
     else:

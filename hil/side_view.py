@@ -1,7 +1,8 @@
 """A short side-view animation (GIF) of the emulated robot around a moment of a run.
 
 ``write_side_view_gif`` draws the robot's ``RobotPicture`` frames (body, legs,
-feet green on the ground and grey in the air, the ground profile) with the
+feet green on the ground and grey in the air, each foot named: right legs'
+names under the foot, left legs' a row lower; the ground profile) with the
 time, the terrain under the body and the step's gait label on each frame.
 Drawn with Pillow directly (about a millisecond a frame), since triage may
 write several.
@@ -14,6 +15,7 @@ from typing import Sequence
 
 from PIL import Image, ImageDraw
 
+from amos.control import LEG_NAMES
 from hil.scene import RobotPicture
 
 #: Frames per second of the GIF; every frame shows one captured step.
@@ -22,6 +24,9 @@ GIF_FPS = 10
 MAX_FRAMES = 60
 #: Picture size (pixels) and scale (pixels per metre); the view follows the body.
 WIDTH, HEIGHT, PX_PER_M = 480, 220, 500
+#: Pixels below a foot where its name is written: right legs (R*) on the first row, left legs (L*) on the
+#: second, since in the side view a left foot stands where its right twin does.
+LABEL_ROWS_PX = {"R": 8, "L": 20}
 #: The GIF's palette: white, body, leg, ground, foot on, foot off, text (drawn by index: no quantising).
 _PALETTE = [(255, 255, 255), (65, 105, 225), (255, 140, 0), (139, 69, 19), (0, 160, 0), (150, 150, 150), (0, 0, 0)]
 _WHITE, _BODY, _LEG, _GROUND, _ON, _OFF, _TEXT = range(len(_PALETTE))
@@ -44,12 +49,15 @@ def draw_frame(p: RobotPicture, label: str, title: str) -> Image.Image:
 
     draw.line([px(x, z) for x, z in p.ground], fill=_GROUND, width=2)
     draw.line([px(x, z) for x, z in p.body], fill=_BODY, width=8)
-    for leg, on in zip(p.legs, p.on_ground):
+    for name, leg, on in zip(LEG_NAMES, p.legs, p.on_ground):
         draw.line([px(x, z) for x, z in leg], fill=_LEG, width=3)
         fx, fz = px(*leg[-1])
         draw.ellipse([fx - 5, fz - 5, fx + 5, fz + 5], fill=_ON if on else _OFF)
+        draw.text((fx, fz + LABEL_ROWS_PX[name[0]]), name, fill=_TEXT, anchor="mt")
     draw.text((6, 4), f"{title}", fill=_TEXT)
     draw.text((6, 18), f"t = {p.t_s:.2f} s   x = {p.x_m:.2f} m   {p.terrain}   gait: {label}", fill=_TEXT)
+    draw.text((6, HEIGHT - 14), "walking right; R/L = right/left leg, 0 front, 2 rear; "
+              "feet green on the ground, grey in the air", fill=_TEXT)
     return image
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -42,10 +43,12 @@ def fixtures_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def terrain_dir() -> Path:
-    """../shared/data/terrain, or skip where it is absent."""
-    path = SHARED_DATA / "terrain"
+    """$AMOS_TERRAIN_DATA (as for the bench), else ../shared/data/terrain; skip where it is absent."""
+    from hil.paths import DATA_ENV
+
+    path = Path(os.environ[DATA_ENV]) if os.environ.get(DATA_ENV) else SHARED_DATA / "terrain"
     if not path.is_dir():
-        pytest.skip("../shared/data/terrain is absent")
+        pytest.skip(f"no terrain images at {path} (set ${DATA_ENV} to a <class>/<image> folder)")
     return path
 
 

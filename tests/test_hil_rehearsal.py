@@ -20,7 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from hil.runner_model import default_model, ensure_model, image_source, terrain_data
+from hil.paths import DATA_ENV
+from hil.runner_model import TEXTURES_DIR, default_model, ensure_model, image_source
 from hil.runner_capture import TruthTail
 from hil.runner_processes import CAMERA_SIZE, EMULATOR_START_S
 from hil.scenario import Scenario, load_scenario
@@ -77,14 +78,6 @@ class TruthOperator(threading.Thread):
             time.sleep(0.05)
 
 
-@pytest.fixture
-def terrain_images() -> None:
-    """Rehearsals need the real terrain images: the rig path checks the model against the gait
-    table, and the generated textures' model has classes (mud, fine_gravel) it rightly refuses."""
-    if not terrain_data().is_dir():
-        pytest.skip(f"needs the terrain images at {terrain_data()}")
-
-
 def rehearse(name: str, work: Path, late: int = 0) -> dict:
     """Run a packaged scenario through `amos-hil run --port` against a hand-started emulator."""
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
@@ -107,6 +100,18 @@ def rehearse(name: str, work: Path, late: int = 0) -> dict:
     return json.loads(proc.stdout)
 
 
+@pytest.mark.timeout(1800)
+def test_the_rehearsal_works_without_the_terrain_images(monkeypatch, tmp_path: Path) -> None:
+    """Issue 23: on a fresh clone without ../shared/data the rehearsal uses the generated textures of
+    the gait table's classes and the model the bench trains on them, and the rig path takes it."""
+    monkeypatch.setenv(DATA_ENV, str(tmp_path / "no-terrain-images"))
+    scenario = load_scenario(SCENARIOS / "fig12b.toml")
+    assert image_source(scenario).name == TEXTURES_DIR
+    rig = rehearse("fig12b", tmp_path)
+    assert rig["boundaries"] == "marks (file)" and rig["passed"], rig["failures"]
+    assert [s["observed_gait"] for s in rig["segments"]] == [s.gait for s in scenario.segments]
+
+
 def _span_energy(result, i: int) -> float:
     """J/m of segment i over the body's span on it (truth crossings) / its length, as marks measure it."""
     from amos.capture import read_run
@@ -121,7 +126,6 @@ def _span_energy(result, i: int) -> float:
 
 @pytest.mark.timeout(1800)  # two lockstep runs of a course (under a minute each on a quiet host)
 @pytest.mark.parametrize("name", ["fig12a", "fig12b"])
-@pytest.mark.usefixtures("terrain_images")
 def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     # On a port the saving check is "not checked", so the emulator path is compared without its

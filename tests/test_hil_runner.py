@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from amos.vision.groups import TERRAIN_GROUPS
 import hil.runner_model as runner
 import hil.runner_processes as processes
 from hil.scenario import load_scenario, parse_scenario
@@ -26,9 +27,9 @@ def test_auto_images_without_terrain_data_are_generated_textures_made_once(monke
     monkeypatch.setenv(runner.DATA_ENV, str(tmp_path / "nowhere"))
     monkeypatch.setattr(runner, "TEXTURES_PER_CLASS", 5)
     images = runner.image_source(AUTO, work=tmp_path)
-    assert images == tmp_path / "textures"
+    assert images == tmp_path / runner.TEXTURES_DIR
     classes = sorted(p.name for p in images.iterdir())
-    assert {"floor", "gravel", "sand", "grass"} <= set(classes)
+    assert classes == sorted(TERRAIN_GROUPS)  # every class has a gait group: the rig path takes their model
     assert all(len(list((images / c).iterdir())) == 5 for c in classes)
     stamp = (images / "floor").stat().st_mtime_ns
     assert runner.image_source(AUTO, work=tmp_path) == images and (images / "floor").stat().st_mtime_ns == stamp
@@ -57,7 +58,7 @@ def test_auto_images_use_the_terrain_folder_where_it_exists(monkeypatch, tmp_pat
 
 def test_one_model_per_image_source(tmp_path: Path) -> None:
     assert runner.default_model(runner.SHARED_TERRAIN).name == "bench-terrain.npz"
-    assert runner.default_model(runner.MODELS_DIR / "textures").name == "bench-generated.npz"
+    assert runner.default_model(runner.MODELS_DIR / runner.TEXTURES_DIR).name == "bench-textures.npz"
     a, b = runner.default_model(tmp_path / "a" / "imgs"), runner.default_model(tmp_path / "b" / "imgs")
     assert a != b and a.name.startswith("bench-imgs-")
 

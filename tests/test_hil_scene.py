@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import jsonschema
@@ -80,3 +81,19 @@ def test_side_view_gif_has_a_frame_per_step(truth, tmp_path):
         assert gif.format == "GIF" and gif.n_frames == 12
     with pytest.raises(ValueError):
         write_side_view_gif(pictures, ["tripod"], tmp_path / "bad.gif", "test")
+
+
+def test_side_view_names_each_foot(truth):
+    """Issue 23: the side-view GIF did not say which leg is which."""
+    from hil.side_view import _TEXT, LABEL_ROWS_PX, PX_PER_M, WIDTH, HEIGHT, draw_frame
+
+    p = picture_from_truth(truth[-1])
+    frame = np.asarray(draw_frame(p, "tripod", "t"))
+    blank = np.asarray(draw_frame(dataclasses.replace(p, legs=p.legs + [0.0, 5.0]), "tripod", "t"))  # feet far off
+    for leg, row in zip(p.legs, (["R"] * 3 + ["L"] * 3)):
+        fx = int(WIDTH / 2 + (leg[-1][0] - p.x_m) * PX_PER_M)
+        fy = int(HEIGHT * 0.4 - (leg[-1][1] - p.z_m) * PX_PER_M) + LABEL_ROWS_PX[row]
+        box = (slice(fy, fy + 10), slice(max(fx - 8, 0), fx + 8))
+        assert (frame[box] == _TEXT).sum() > 5  # a name written under this foot
+        assert (blank[box] == _TEXT).sum() == 0  # and nothing there when no foot is
+    assert (frame[HEIGHT - 14:] == _TEXT).any()  # the legend line
