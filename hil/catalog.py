@@ -97,6 +97,9 @@ def _set_aside(doc: dict[str, Any], key: str) -> bool:
         if not isinstance(parent, dict):
             return False
     last = parts[-1]
+    if key == "expect.loop_period_ms":  # the lockstep check names this key for either timing bound
+        popped = [parent.pop(k, None) for k in ("loop_period_ms", "loop_jitter_p99_ms")]
+        return any(v is not None for v in popped)
     if m := _INDEXED.match(last):  # segment[2] itself is wrong: a placeholder segment keeps the indices
         items = parent.get(m[1])
         if not isinstance(items, list) or int(m[2]) >= len(items):
@@ -114,8 +117,6 @@ def _set_aside(doc: dict[str, Any], key: str) -> bool:
     if last not in parent:
         return False
     del parent[last]
-    if key == "expect.loop_period_ms":  # the lockstep check names one key for both timing bounds
-        parent.pop("loop_jitter_p99_ms", None)
     return True
 
 

@@ -71,14 +71,10 @@ class CaptureInfo:
 
 
 def verdict_of(checks: dict[str, Any] | None) -> str | None:
-    """The run's verdict from its /hil/assertions message: its ``verdict``, else passed/failed."""
-    if not checks:
-        return None
-    v = checks.get("verdict")
-    if isinstance(v, str) and v:
-        return v.lower()
-    passed = checks.get("passed")
-    return None if not isinstance(passed, bool) else "passed" if passed else "failed"
+    """The run's verdict from its /hil/assertions message (hil.report_html's rule), None without one."""
+    from hil.report_html import verdict_of as result_verdict
+
+    return None if not checks else result_verdict(checks)
 
 
 def capture_info(path: str | Path) -> CaptureInfo:

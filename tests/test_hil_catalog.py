@@ -149,3 +149,9 @@ def test_info_on_a_cut_off_capture_says_what_was_lost_and_a_foreign_file_is_one_
     (tmp_path / "x.mcap").write_text("not a capture")
     done = subprocess.run([sys.executable, "-m", "hil", "info", str(tmp_path / "x.mcap")], capture_output=True, text=True)
     assert done.returncode == 1 and done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+
+
+def test_validate_on_a_lockstep_scenario_with_only_a_jitter_bound(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('duration_s = 5\n[[segment]]\nterrain = "sand"\nlength_m = 1\n[expect]\nloop_jitter_p99_ms = 2\nswitches = -1\n')
+    assert [p.key for p in problems(path)] == ["expect.switches", "expect.loop_period_ms"]
