@@ -64,7 +64,7 @@ class RunEntry:
 def publish_run(result: Any, keep: str = "all") -> Path:
     """Triage pictures, retention (``keep``), report.json and report.html of a BenchResult; then the index.
 
-    Returns the report's path. ``keep="failed"`` removes a passed run's capture (its report stays).
+    Returns the report's path. ``keep="failed"`` removes a passed run's captures (its report stays).
     """
     if keep not in KEEP:
         raise ValueError(f"keep must be one of {KEEP}, got {keep!r}")
@@ -76,12 +76,15 @@ def publish_run(result: Any, keep: str = "all") -> Path:
     data["build"] = build_info()
     data["triage"] = _triage_pictures(Path(result.capture), run_dir / TRIAGE_DIR)
     if keep == "failed" and data["verdict"] == "passed":
-        Path(result.capture).unlink(missing_ok=True)
+        for capture in run_dir.rglob("*.mcap"):  # its own and those of its fixed-gait walks (compare)
+            capture.unlink()
     data["capture_kept"] = Path(result.capture).is_file()
     (run_dir / RESULT_FILE).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     report = run_dir / REPORT_FILE
-    _write_atomic(report, render("run.html.j2", run=data, rel=_relative_to(run_dir)))
-    write_index(run_dir.parent)
+    try:
+        _write_atomic(report, render("run.html.j2", run=data, rel=_relative_to(run_dir)))
+    finally:
+        write_index(run_dir.parent)  # the run is listed, with or without its page
     return report
 
 

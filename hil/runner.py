@@ -74,6 +74,7 @@ from hil.runner_processes import (
 )
 from hil.report_html import KEEP, publish_run
 from hil.runner_report import BenchResult, checks_record, draw_diagram, format_table
+from hil.templating import ReportError
 from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
@@ -337,7 +338,10 @@ def run_scenario(
                          {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
     if report:
         t = time.perf_counter()
-        publish_run(result, keep)
+        try:
+            publish_run(result, keep)
+        except (ReportError, OSError) as exc:  # the run, its capture and its verdict stand without the pages
+            log.error("no HTML report for %s: %s", run_dir, exc)
         result.phases["report_s"] = round(time.perf_counter() - t, 3)
     return result
 

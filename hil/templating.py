@@ -13,6 +13,12 @@ from typing import Any
 
 import jinja2
 
+from hil.errors import HilError
+
+
+class ReportError(HilError):
+    """A report could not be drawn: its template does not fit the data it was given."""
+
 
 def num(value: Any, fmt: str = ".2f", missing: str = "–") -> str:
     """A number for people (``fmt``), or ``missing`` for None, NaN and non-numbers."""
@@ -44,4 +50,8 @@ def environment() -> jinja2.Environment:
 
 
 def render(template: str, **context: Any) -> str:
-    return environment().get_template(template).render(**context)
+    """The template filled in; one that does not fit its context raises ReportError."""
+    try:
+        return environment().get_template(template).render(**context)
+    except jinja2.TemplateError as exc:
+        raise ReportError(f"template {template}: {exc}") from exc

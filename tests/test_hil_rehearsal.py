@@ -96,7 +96,7 @@ def rehearse(name: str, work: Path, late: int = 0) -> dict:
     finally:
         operator.stop.set()
         emulator.stop()
-    assert proc.returncode in (0, 1), proc.stderr
+    assert proc.returncode in (0, 1) and proc.stdout, proc.stderr
     return json.loads(proc.stdout)
 
 
@@ -110,6 +110,8 @@ def test_the_rehearsal_works_without_the_terrain_images(monkeypatch, tmp_path: P
     rig = rehearse("fig12b", tmp_path)
     assert rig["boundaries"] == "marks (file)" and rig["passed"], rig["failures"]
     assert [s["observed_gait"] for s in rig["segments"]] == [s.gait for s in scenario.segments]
+    report = (Path(rig["run_dir"]) / "report.html").read_text(encoding="utf-8")  # its page, switch included
+    assert 'class="verdict passed"' in report and 'id="transitions"' in report and "tetrapod" in report
 
 
 def _span_energy(result, i: int) -> float:
