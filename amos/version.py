@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import subprocess
 from importlib import metadata
+from importlib.resources import files
 from pathlib import Path
 
 #: What a capture's metadata says when the source is not a git checkout (an installed wheel) or git is absent.
@@ -22,14 +23,24 @@ def version() -> str:
 
 @functools.cache
 def commit() -> str:
-    """The source's git commit (40 hex digits, "-dirty" when the tree has changes), else UNKNOWN_COMMIT."""
+    """The source's git commit (40 hex digits, "-dirty" when the tree has changes), else UNKNOWN_COMMIT.
+
+    Only for code git tracks (a checkout, an editable install): an installed copy, even one in a
+    virtual environment inside a checkout, is not that checkout's code.
+    """
+    package = Path(str(files("amos")))
+    tracked = _git(package, "ls-files", "--error-unmatch", "version.py")
+    described = _git(package, "describe", "--always", "--dirty", "--abbrev=40") if tracked is not None else None
+    return described or UNKNOWN_COMMIT
+
+
+def _git(cwd: Path, *args: str) -> str | None:
+    """git's output in cwd, or None when git is missing or fails."""
     try:
-        done = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"], cwd=Path(__file__).parent,
-                              capture_output=True, text=True, timeout=10, check=False)
+        done = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10, check=False)
     except (OSError, subprocess.SubprocessError):
-        return UNKNOWN_COMMIT
-    text = done.stdout.strip()
-    return text if done.returncode == 0 and text else UNKNOWN_COMMIT
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
 
 
 def build_info() -> dict[str, str]:
