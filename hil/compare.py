@@ -174,11 +174,14 @@ def _reach(obs: Any) -> float:
 
 
 def _observation(result: Any) -> Any:
+    """The walk's observation from its capture alone (the truth is in it: the run removes its truth file)."""
     from amos.capture import read_capture
 
-    from hil.runner_capture import observation_from, read_truth
+    from hil.runner_capture import observation_from
 
-    return observation_from(read_capture(result.capture), read_truth(result.run_dir / "truth.jsonl"), result.summary)
+    capture = read_capture(result.capture)
+    truth = [m.message for m in capture.topic("/emulator/truth")]
+    return observation_from(capture, truth, result.summary)
 
 
 def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path | None,
