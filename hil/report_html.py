@@ -23,12 +23,11 @@ from typing import Any
 from filelock import FileLock
 
 from amos.version import build_info
+from hil.assertions import VERDICTS
 from hil.templating import render
 
 log = logging.getLogger(__name__)
 
-#: What a run can end as (the bench's verdicts); older results that only say passed are read as passed/failed.
-VERDICTS = ("passed", "failed", "incomplete", "interrupted", "skipped")
 RESULT_FILE = "report.json"
 REPORT_FILE = "report.html"
 INDEX_FILE = "index.html"
@@ -39,7 +38,8 @@ KEEP = ("all", "failed")
 
 
 def verdict_of(result: Mapping[str, Any]) -> str:
-    """The verdict of a result dict: its ``verdict`` where it has one of VERDICTS, else from passed/interrupted."""
+    """The verdict of a result dict: its ``verdict`` where it has one of VERDICTS, else from passed/interrupted
+    (results written before verdicts existed)."""
     v = result.get("verdict")
     if isinstance(v, str) and v.lower() in VERDICTS:
         return v.lower()

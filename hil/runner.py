@@ -6,7 +6,9 @@ ground truth. With ``--port`` it drives the real robot, or an emulator an
 operator started by hand as a stand-in: no truth, so the segment boundaries
 come from marks (hil.runner_marks: the operator's Enter presses, or
 ``--marks FILE``), never from the stack's own gait switches; without marks
-the segment checks are "not checked". The stack's clock is real time on a
+the segment checks cannot run and the run is incomplete, never passed. On
+the emulator the truth is always there: a missing, empty or damaged truth
+file is a bench error (the run is not judged). The stack's clock is real time on a
 port unless ``--clock lockstep`` (against an emulator started with ``--mode
 lockstep``). A scenario that needs the emulator (fault injection, truth-only
 checks) is skipped on a port with its reason. With ``--camera`` the model
@@ -26,7 +28,8 @@ robot stands between scenarios. Ctrl-C stops the stack cleanly (it stands)
 and the run is reported as interrupted, not failed.
 
 Exit codes: 0 passed; 1 failed, or an error (one line on stderr); 5 skipped
-(the scenario needs the emulator); 130 interrupted (Ctrl-C).
+(the scenario needs the emulator); 6 incomplete (nothing failed, but a
+demanded check could not run: each is named); 130 interrupted (Ctrl-C).
 
 Several scenarios (``amos-hil run A.toml B.toml ... [--jobs N]``) each run as
 their own `amos-hil run`, N at a time on the emulator, one after another on a
@@ -45,25 +48,21 @@ the observation), hil.runner_report (result, table, diagram).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import logging
 import re
 import resource
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
-from hil.assertions import Evaluation, evaluate
+from hil.assertions import Evaluation, Observation, evaluate, outcome_of
 from hil.errors import HilError
-from hil.runner_capture import BodyReached, merge_capture, observation_from, read_truth
+from hil.runner_capture import BodyReached, check_truth_covers, merge_capture, observation_from, read_truth
 from hil.runner_logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
 from hil.runner_marks import Mark, Operator, mark_records, mark_steps, read_marks_file, step_times_s
-from hil.paths import DATA_ENV, DEFAULT_RUNS
+from hil.paths import DEFAULT_RUNS
 from hil.runner_model import check_model, default_model, ensure_model, image_source
 from hil.runner_processes import (
     EMULATOR_RT_PRIORITY,
@@ -72,9 +71,7 @@ from hil.runner_processes import (
     RunnerError,
     run_stack_process,
 )
-from hil.report_html import KEEP, publish_run
-from hil.runner_report import BenchResult, checks_record, draw_diagram, format_table
-from hil.templating import ReportError
+from hil.runner_report import BenchResult, boundary_source, checks_record, draw_diagram
 from hil.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
@@ -127,6 +124,8 @@ def stack_args(scenario: Scenario, record: Path, clock: str, live: str | None = 
         args += ["--classifier-timeout", f"{LOCKSTEP_CLASSIFIER_TIMEOUT_S:g}"]
     if scenario.gait_table_path() is not None:
         args += ["--gaits", str(scenario.gait_table_path())]
+    if scenario.hysteresis_frames is not None:
+        args += ["--hysteresis", str(scenario.hysteresis_frames)]
     if live is not None:
         args += ["--live", live]
     return args
@@ -140,7 +139,8 @@ def _start_emulator(scenario: Scenario, run_dir: Path, model: Path | None, data:
         t = time.perf_counter()
         if model is not None and model.is_file():
             check_model(model, scenario)  # a model given is checked like on the rig; the bench's own is its own
-        model = ensure_model(model or default_model(images), images, scenario.camera.image_range)
+        model = ensure_model(model or default_model(images, scenario.camera.image_range), images,
+                             scenario.camera.image_range)
         phases["model_s"] = time.perf_counter() - t
     t = time.perf_counter()
     emulator = Emulator(scenario, run_dir, images, rt_priority=EMULATOR_RT_PRIORITY)
@@ -234,13 +234,17 @@ def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Pat
     return summary, read_truth(emulator.truth), emulator.truth
 
 
-def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
-               rig: Rig | None, phases: dict[str, float], inputs: tuple[Path | None, Path | None] = (None, None),
-               bench_logs: Sequence[tuple[int, Any]] = ()) -> tuple[Evaluation, Path, Path, str]:
-    """Evaluate the run; (evaluation, merged capture, gait diagram, where the boundaries came from).
+#: A check added to a walk's evaluation by whoever runs the walk (a session: hil.session), given
+#: (evaluation, scenario, observation, run folder); applied before the capture is written. A walk
+#: never walks again: checks that need more walks (the adaptive saving) come in as amendments.
+Amendment = Callable[[Evaluation, Scenario, Observation, Path], Evaluation]
 
-    inputs: the run's (model, data), for the fixed-gait walks of ``adaptive_saving_min``;
-    bench_logs: the bench's log records (``BenchLogs.entries``) for /log.
+
+def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth: list[dict[str, Any]],
+               rig: Rig | None, phases: dict[str, float], amendments: Sequence[Amendment] = (),
+               bench_logs: Sequence[tuple[int, Any]] = ()) -> tuple[Evaluation, Observation, Path, Path, str]:
+    """Evaluate the run; (evaluation, observation, merged capture, gait diagram, where the boundaries
+    came from). bench_logs: the bench's log records (``BenchLogs.entries``) for /log.
     """
     from amos.capture import read_capture
 
@@ -249,6 +253,8 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     if not stack_mcap.is_file():
         raise RunnerError(f"the stack wrote no capture at {stack_mcap}")
     stack_capture = read_capture(stack_mcap)
+    if rig is None and outcome_of(summary) == "ok":  # a run cut short by a fault ends before its truth does
+        check_truth_covers(truth, int(summary.get("steps") or 0), run_dir / "truth.jsonl")
     obs = observation_from(stack_capture, truth, summary)
     marks = rig.marks_for(scenario, stack_capture) if rig is not None else None
     records: list[dict[str, Any]] = []
@@ -257,14 +263,11 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
         obs = dataclasses.replace(obs, marks=steps)
         records = mark_records(scenario, marks, steps)
     evaluation = evaluate(scenario, obs)
-    if scenario.expect.adaptive_saving_min is not None:  # walks the fixed gaits too (hil.compare)
-        from hil.compare import with_saving_check
-
-        model, data = inputs
-        evaluation = with_saving_check(evaluation, scenario, obs, port=None if rig is None else rig.port,
-                                       runs_dir=run_dir, model=model, data=data)
+    for amend in amendments:
+        evaluation = amend(evaluation, scenario, obs, run_dir)
     capture = merge_capture(stack_capture, run_dir / "capture.mcap", truth, checks_record(evaluation),
                             {"hil_scenario": scenario.name, "hil_passed": str(evaluation.passed).lower(),
+                             "hil_verdict": evaluation.verdict,
                              # the scenario's text, so that `amos-hil replay` can check the capture alone
                              "scenario_toml": scenario.path.read_text(encoding="utf-8") if scenario.path else ""},
                             marks=records, emulator_logs=read_emulator_logs(run_dir / EMULATOR_LOG_FILE),
@@ -272,8 +275,8 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     stack_mcap.unlink()
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
-    source = "truth" if truth else "none" if marks is None else "marks (file)" if rig.marks else "marks (operator)"
-    return evaluation, capture, diagram, source
+    source = boundary_source(bool(truth), marks is not None, rig is not None and rig.marks is not None)
+    return evaluation, obs, capture, diagram, source
 
 
 def run_scenario(
@@ -289,8 +292,7 @@ def run_scenario(
     operator: Operator | None = None,
     live: str | None = None,
     stop_at_m: float | None = None,
-    keep: str = "all",
-    report: bool = True,
+    amendments: Sequence[Amendment] = (),
 ) -> BenchResult:
     """Run one scenario end to end (see the module docstring) and evaluate it.
 
@@ -300,8 +302,8 @@ def run_scenario(
     topics to Foxglove there while it runs (``amos run --live``). stop_at_m
     (emulator only): stop the stack, as Ctrl-C does, once the body has walked
     that far (the run then reads as interrupted; `amos-hil compare` walks a
-    fixed gait only as far as the adaptive run went). Afterwards (``report``) the run's HTML report and
-    the runs index are written (hil.report_html); keep="failed" removes a passed run's capture.
+    fixed gait only as far as the adaptive run went). amendments: checks added to the evaluation
+    before the capture is written (see Amendment).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -322,93 +324,15 @@ def run_scenario(
     phases: dict[str, float] = {}
     run_dir = _run_dir(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock, live)
-    if keep not in KEEP:
-        raise RunnerError(f"--keep must be one of {', '.join(KEEP)}, got {keep!r}")
     with BenchLogs() as logs:
         truth_file = None
         if rig is None:
             summary, truth, truth_file = _emulator_run(scenario, run_dir, args, model, data, phases, stop_at_m)
         else:
             summary, truth = _rig_run(scenario, rig, args, phases), []
-        evaluation, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,
-                                                          (model, data), logs.entries)
+        evaluation, obs, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,
+                                                               amendments, logs.entries)
     if truth_file is not None and truth:
         truth_file.unlink(missing_ok=True)  # the capture holds it (/emulator/truth): no second copy in runs/
-    result = BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
-                         {k: round(v, 3) for k, v in phases.items()}, boundaries=source)
-    if report:
-        t = time.perf_counter()
-        try:
-            publish_run(result, keep)
-        except (ReportError, OSError) as exc:  # the run, its capture and its verdict stand without the pages
-            log.error("no HTML report for %s: %s", run_dir, exc)
-        result.phases["report_s"] = round(time.perf_counter() - t, 3)
-    return result
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", nargs="+", metavar="SCENARIO",
-                   help="scenario TOML file, or a packaged scenario's name (amos-hil list: fig12a, ...); "
-                        "several run one by one, or --jobs at once")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="with several scenarios: run N at once on the emulator, each with its own emulator "
-                        "and stack (default 1)")
-    p.add_argument("--port", help="the robot's serial port (or a hand-started emulator's link); "
-                                  "default: start the emulator")
-    p.add_argument("--camera", help="with --port: the robot's camera source for the stack (needs --model)")
-    p.add_argument("--model", type=Path,
-                   help="terrain model; with --port required with --camera; without: default "
-                        "models/bench-<image source>.npz, trained if missing")
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                   help="with --port: the stack's clock (lockstep: against an emulator started with "
-                        "--mode lockstep; marks are then simulated seconds); default realtime")
-    p.add_argument("--marks", type=Path, metavar="FILE",
-                   help="with --port: boundary crossing times, one per line in seconds from the run's start")
-    p.add_argument("--operator", action=argparse.BooleanOptionalAction, default=None,
-                   help="with --port: prompt the operator (place the robot; Enter at each boundary without "
-                        "--marks); default: when stdin is a terminal")
-    p.add_argument("--data", type=Path,
-                   help=f"terrain image folder <class>/<image> (default ${DATA_ENV}, else ../shared/data/terrain; "
-                        "missing: generated textures)")
-    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS,
-                   help="folder for run folders, index.html and the latest link (default runs/)")
-    p.add_argument("--keep", choices=KEEP, default="all",
-                   help="which runs keep their capture: all (default), or failed (a passed run keeps its "
-                        "report, table and pictures, not its capture)")
-    p.add_argument("--live", metavar="[HOST:]PORT",
-                   help="serve the stack's topics to Foxglove over WebSocket while it runs (host default "
-                        "127.0.0.1; 0.0.0.0:PORT serves other machines)")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    from hil.catalog import resolve
-
-    if args.jobs < 1:
-        raise RunnerError(f"--jobs must be at least 1, got {args.jobs}")
-    args.scenario = [resolve(s) for s in args.scenario]  # a name: the packaged scenario
-    if len(args.scenario) > 1:
-        from hil.runner_batch import run_batch
-
-        return run_batch(args)
-    interactive = args.operator if args.operator is not None else sys.stdin.isatty()
-    operator = Operator(sys.stdin, sys.stderr) if args.port is not None and interactive else None
-    try:
-        result = run_scenario(args.scenario[0], port=args.port, runs_dir=args.runs, model=args.model,
-                              camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
-                              operator=operator, live=args.live, keep=args.keep)
-    except ScenarioSkipped as exc:
-        if args.json:
-            print(json.dumps({"scenario": exc.scenario, "skipped": exc.reason}, indent=2))
-        print(f"amos-hil: {exc}", file=sys.stderr)
-        return EXIT_SKIPPED
-    print(json.dumps(result.to_dict(), indent=2) if args.json else format_table(result))
-    if result.interrupted:
-        print(f"amos-hil: {result.scenario.name} interrupted: the robot stopped and stands", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    for c in result.evaluation.failures:
-        print(f"amos-hil: {result.scenario.name} failed: {c.name}: {c.detail}", file=sys.stderr)
-    return 0 if result.passed else 1
+    return BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
+                       {k: round(v, 3) for k, v in phases.items()}, boundaries=source, observation=obs)

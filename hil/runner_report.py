@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hil.assertions import Evaluation
+from amos.exit_codes import EXIT_ERROR, EXIT_INCOMPLETE, EXIT_OK
+
+from hil.assertions import INTERRUPTED, Evaluation
 from hil.report_html import REPORT_FILE
 from hil.scenario import Scenario
 
@@ -25,8 +28,10 @@ class BenchResult:
     #: Wall seconds of the run's phases (model_s, emulator_start_s, stack_process_s, stack_run_s,
     #: check_s) and CPU seconds of the stack (with its classifier process) and the emulator.
     phases: dict[str, float] = field(default_factory=dict)
-    #: Where the segment boundaries came from: "truth", "marks (file)", "marks (operator)" or "none".
-    boundaries: str = "truth"
+    #: Where the segment boundaries came from (see boundary_source).
+    boundaries: str = "none"
+    #: What the checks read (hil.assertions.Observation); None where the result was rebuilt from a file.
+    observation: Any = None
 
     @property
     def passed(self) -> bool:
@@ -39,12 +44,14 @@ class BenchResult:
 
     @property
     def verdict(self) -> str:
-        return "INTERRUPTED" if self.interrupted else ("PASSED" if self.passed else "FAILED")
+        """passed, failed, incomplete (hil.assertions.Evaluation.verdict) or interrupted."""
+        return INTERRUPTED if self.interrupted else self.evaluation.verdict
 
     def to_dict(self) -> dict[str, Any]:
         ev = self.evaluation
         return {
             "scenario": self.scenario.name,
+            "verdict": self.verdict,
             "passed": ev.passed,
             "interrupted": self.interrupted,
             "outcome": ev.outcome,
@@ -52,9 +59,10 @@ class BenchResult:
             "segments": [s.to_dict() for s in ev.segments],
             "transitions": [t.to_dict() for t in ev.transitions],
             "loop": ev.loop,
-            "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in ev.checks],
+            "checks": [c.to_dict() for c in ev.checks],
             "failures": [f"{c.name}: {c.detail}" for c in ev.failures],
-            "not_checked": [f"{c.name}: {c.detail}" for c in ev.not_checked],
+            "not_run": [f"{c.name}: {c.detail}" for c in ev.missing],
+            "not_applicable": [f"{c.name}: {c.detail}" for c in ev.not_applicable],
             "analysis": ev.analysis.to_dict(),
             "capture": str(self.capture),
             "gait_diagram": str(self.diagram),
@@ -66,13 +74,22 @@ class BenchResult:
         }
 
 
-_MARK = {True: "ok  ", False: "FAIL", None: "--  "}
+_MARK = {"held": "ok  ", "failed": "FAIL", "not run": "MISS", "not applicable": "n/a "}
+
+
+def boundary_source(truth: bool, marks: bool, marks_file: bool) -> str:
+    """Where a run's segment boundaries came from: "truth", "marks (file)", "marks (operator)" or "none"."""
+    if truth:
+        return "truth"
+    if marks:
+        return "marks (file)" if marks_file else "marks (operator)"
+    return "none"
 
 
 def format_table(result: BenchResult) -> str:
     """The human-readable report of a run."""
     ev = result.evaluation
-    lines = [f"{result.scenario.name}: {result.verdict} (outcome {ev.outcome}, {result.summary.get('steps')} steps, "
+    lines = [f"{result.scenario.name}: {result.verdict.upper()} (outcome {ev.outcome}, {result.summary.get('steps')} steps, "
              f"{result.wall_s:.1f} s, boundaries from {result.boundaries})", ""]
     lines.append(f"{'segment':<10} {'expected':<9} {'observed':<11} {'duty':>5} {'J/m':>8} {'from s':>7} {'to s':>7}")
     for s in ev.segments:
@@ -92,7 +109,10 @@ def format_table(result: BenchResult) -> str:
         lines += ["", f"loop period {ev.loop['period_ms']:.2f} ms, jitter p99 {ev.loop['jitter_p99_ms']:.2f} ms"]
         lines += [f"  warning: {w}" for w in result.summary.get("warnings", ()) if "real-time priority" in w]
     lines += ["", "checks:"]
-    lines += [f"  {_MARK[c.passed]} {c.name}: {c.detail}" for c in ev.checks]
+    lines += [f"  {_MARK[c.status]} {c.name}: {c.detail}" for c in ev.checks]
+    if ev.missing:
+        lines += ["", f"incomplete: {len(ev.missing)} demanded check(s) could not run: "
+                      + ", ".join(c.name for c in ev.missing)]
     kept = "" if Path(result.capture).is_file() else " (not kept: --keep failed)"
     lines += ["", f"capture       {result.capture}{kept}", f"gait diagram  {result.diagram}"]
     if (report := Path(result.run_dir) / REPORT_FILE).is_file():
@@ -103,9 +123,10 @@ def format_table(result: BenchResult) -> str:
 def checks_record(evaluation: Evaluation) -> dict[str, Any]:
     """The /hil/assertions message of a run: verdict, checks, segments and transitions."""
     return {
+        "verdict": evaluation.verdict,
         "passed": evaluation.passed,
-        "not_checked": len(evaluation.not_checked),
-        "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in evaluation.checks],
+        "not_run": len(evaluation.missing),
+        "checks": [c.to_dict() for c in evaluation.checks],
         "segments": [s.to_dict() for s in evaluation.segments],
         "transitions": [t.to_dict() for t in evaluation.transitions],
     }
@@ -119,3 +140,15 @@ def draw_diagram(scenario: Scenario, evaluation: Evaluation, path: Path) -> Path
     events = [(t.at_s, f"→{t.to_gait}") for t in evaluation.transitions]
     return plot_gait_diagram(evaluation.analysis.contact, path, title=f"{scenario.name}: {scenario.description}",
                              segments=segments, cycles=evaluation.analysis.cycles, events=events)
+
+
+def verdict_exit(result: BenchResult) -> int:
+    """Name on stderr what failed or could not run; the verdict's exit code (see amos.exit_codes)."""
+    name = result.scenario.name
+    for c in result.evaluation.failures:
+        print(f"amos-hil: {name} failed: {c.name}: {c.detail}", file=sys.stderr)
+    if result.evaluation.failures:
+        return EXIT_ERROR
+    for c in result.evaluation.missing:
+        print(f"amos-hil: {name} incomplete: {c.name}: {c.detail}", file=sys.stderr)
+    return EXIT_INCOMPLETE if result.evaluation.missing else EXIT_OK

@@ -10,7 +10,6 @@ segment late must fail, naming the segment.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import subprocess
 import sys
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from amos.exit_codes import EXIT_INCOMPLETE
 from hil.paths import DATA_ENV
 from hil.runner_model import TEXTURES_DIR, default_model, ensure_model, image_source
 from hil.runner_capture import TruthTail
@@ -78,24 +78,39 @@ class TruthOperator(threading.Thread):
             time.sleep(0.05)
 
 
-def rehearse(name: str, work: Path, late: int = 0) -> dict:
-    """Run a packaged scenario through `amos-hil run --port` against a hand-started emulator."""
-    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+@pytest.fixture
+def terrain_images(terrain_dir: Path) -> None:
+    """These rehearsals compare with runs measured on the real terrain images (the data rule,
+    tests/conftest.py); test_the_rehearsal_works_without_the_terrain_images needs none."""
+
+
+def rehearse(name: str, work: Path, late: int = 0, path: Path | None = None,
+             marks: bool = True) -> subprocess.CompletedProcess:
+    """Run a packaged scenario (or the one at path) through `amos-hil run --port` against a
+    hand-started emulator, marks written by a TruthOperator (marks False: none, and no terminal)."""
+    path = path or SCENARIOS / f"{name}.toml"
+    scenario = load_scenario(path)
     images = image_source(scenario)
-    model = ensure_model(default_model(images), images, scenario.camera.image_range)
+    model = ensure_model(default_model(images, scenario.camera.image_range), images, scenario.camera.image_range)
     emulator = HandStartedEmulator(scenario, work / "robot", images)
-    marks = work / "marks.txt"
-    operator = TruthOperator(emulator.truth, scenario.boundaries_m(), marks, late)
-    operator.start()
+    marks_file = work / "marks.txt"
+    operator = TruthOperator(emulator.truth, scenario.boundaries_m(), marks_file, late)
+    if marks:
+        operator.start()
     try:
-        proc = subprocess.run(
-            [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "run", str(SCENARIOS / f"{name}.toml"), "--port", emulator.info["link"],
-             "--camera", emulator.info["snapshot"], "--model", str(model), "--marks", str(marks),
-             "--clock", "lockstep", "--no-operator", "--runs", str(work / "runs"), "--json"],
+        return subprocess.run(
+            [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", "run", str(path),
+             "--port", emulator.info["link"], "--camera", emulator.info["snapshot"], "--model", str(model),
+             *(["--marks", str(marks_file), "--no-operator"] if marks else []),
+             "--clock", "lockstep", "--runs", str(work / "runs"), "--json"],
             capture_output=True, text=True, timeout=scenario.duration_s * 10 + 300, stdin=subprocess.DEVNULL)
     finally:
         operator.stop.set()
         emulator.stop()
+
+
+def rehearsal_json(name: str, work: Path, late: int = 0) -> dict:
+    proc = rehearse(name, work, late)
     assert proc.returncode in (0, 1) and proc.stdout, proc.stderr
     return json.loads(proc.stdout)
 
@@ -107,7 +122,7 @@ def test_the_rehearsal_works_without_the_terrain_images(monkeypatch, tmp_path: P
     monkeypatch.setenv(DATA_ENV, str(tmp_path / "no-terrain-images"))
     scenario = load_scenario(SCENARIOS / "fig12b.toml")
     assert image_source(scenario).name == TEXTURES_DIR
-    rig = rehearse("fig12b", tmp_path)
+    rig = rehearsal_json("fig12b", tmp_path)
     assert rig["boundaries"] == "marks (file)" and rig["passed"], rig["failures"]
     assert [s["observed_gait"] for s in rig["segments"]] == [s.gait for s in scenario.segments]
     report = (Path(rig["run_dir"]) / "report.html").read_text(encoding="utf-8")  # its page, switch included
@@ -128,13 +143,13 @@ def _span_energy(result, i: int) -> float:
 
 @pytest.mark.timeout(1800)  # two lockstep runs of a course (under a minute each on a quiet host)
 @pytest.mark.parametrize("name", ["fig12a", "fig12b"])
+@pytest.mark.usefixtures("terrain_images")
 def test_rehearsal_gives_the_emulator_path_verdict_and_gaits(hil_run, name: str, tmp_path: Path) -> None:
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
-    # On a port the saving check is "not checked", so the emulator path is compared without its
+    # On a port the saving check is not applicable, so the emulator path is compared without its
     # fixed-gait walks (test_hil_bench's test_course walks them).
-    emulator_path = hil_run(dataclasses.replace(
-        scenario, expect=dataclasses.replace(scenario.expect, adaptive_saving_min=None)), port=None)
-    rig = rehearse(name, tmp_path)
+    emulator_path = hil_run(scenario, port=None, amendments=())
+    rig = rehearsal_json(name, tmp_path)
     assert rig["boundaries"] == "marks (file)"
     assert rig["passed"] == emulator_path.passed, rig["failures"]
     assert rig["passed"], rig["failures"]
@@ -171,9 +186,26 @@ def _harvest_agrees_with_the_truth(capture, truth: Path, out: Path, scenario: Sc
 @pytest.mark.timeout(900)
 @pytest.mark.usefixtures("terrain_images")
 def test_marks_one_segment_late_fail_naming_the_segment(tmp_path: Path) -> None:
-    rig = rehearse("fig12a", tmp_path, late=1)
+    rig = rehearsal_json("fig12a", tmp_path, late=1)
     assert not rig["passed"]
     assert any(f.startswith("segment 1 gravel") for f in rig["failures"]), rig["failures"]
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.usefixtures("terrain_images")
+def test_a_rig_run_without_marks_or_a_terminal_is_incomplete_naming_the_checks(tmp_path: Path) -> None:
+    # fig12b with camera and model, no --marks, stdin not a terminal (as under CI or cron); cut to
+    # 12 s of its 50: the verdict does not depend on how far the robot walks
+    text = (SCENARIOS / "fig12b.toml").read_text(encoding="utf-8")
+    short = tmp_path / "fig12b.toml"
+    short.write_text(text.replace("duration_s = ", "duration_s = 12.0\n# was: duration_s = ", 1), encoding="utf-8")
+    proc = rehearse("fig12b", tmp_path, path=short, marks=False)
+    assert proc.returncode == EXIT_INCOMPLETE, proc.stderr
+    rig = json.loads(proc.stdout)
+    assert rig["verdict"] == "incomplete" and not rig["passed"] and rig["boundaries"] == "none"
+    assert "amos-hil: fig12b incomplete: segment 0 gravel gait: not run: no boundaries" in proc.stderr
+    assert "amos-hil: fig12b incomplete: transition into tripod at 1.5 m: not run" in proc.stderr
+    assert {c["name"] for c in rig["checks"] if c["status"] == "held"} == {"exit"}
 
 
 OPERATOR_SCENARIO = """

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from hil.report_html import verdict_of
-from hil.runner import run_scenario
+from hil.session import run_checked
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "scenarios"
 PASSING = (FIXTURES / "floor-short.toml").read_text(encoding="utf-8").replace('"floor-short"', '"report-pass"') + """
@@ -29,9 +29,9 @@ def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("report")
     for name, text in (("pass.toml", PASSING), ("fail.toml", FAILING)):
         (base / name).write_text(text, encoding="utf-8")
-    passed = run_scenario(base / "pass.toml", runs_dir=base / "runs")
-    failed = run_scenario(base / "fail.toml", runs_dir=base / "runs")
-    unkept = run_scenario(base / "pass.toml", runs_dir=base / "runs-keep-failed", keep="failed")
+    passed = run_checked(base / "pass.toml", runs_dir=base / "runs", report=True)
+    failed = run_checked(base / "fail.toml", runs_dir=base / "runs", report=True)
+    unkept = run_checked(base / "pass.toml", runs_dir=base / "runs-keep-failed", report=True, keep="failed")
     return base, passed, failed, unkept
 
 
@@ -73,6 +73,8 @@ def test_the_verdict_is_read_with_a_fallback_to_passed_and_failed():
 
 def _browser(profile: Path):
     if not (CHROMIUM and CHROMEDRIVER):
+        if os.environ.get("CI"):  # .ci/run's bootstrap installs it: missing there is a failure
+            pytest.fail(f"no headless browser in CI: {HOW}", pytrace=False)
         pytest.skip(f"no headless browser: {HOW}")
     webdriver = pytest.importorskip("selenium.webdriver", reason="pip install selenium (the test extras)")
     from selenium.webdriver.chrome.service import Service

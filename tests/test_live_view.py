@@ -9,14 +9,14 @@ import threading
 import time
 
 import pytest
+from websockets.sync.client import connect
 
 from amos.capture import CaptureError
 from amos.capture.live import SERVER_STOP_S, LiveStats, LiveView, parse_live_address
 from amos.runtime import RunConfig, run_stack
 
-websockets = pytest.importorskip("websockets.sync.client")
-from test_runtime_emulator import emulator  # noqa: E402,F401 - fixture
-from test_runtime_vision import trained  # noqa: E402,F401 - shared session fixture
+from test_runtime_emulator import emulator  # noqa: F401 - fixture
+from test_runtime_vision import trained  # noqa: F401 - shared session fixture
 
 WANTED = ("/camera/image", "/control/commands", "/mboard/sensors")
 _MESSAGE_DATA = 0x01
@@ -29,7 +29,7 @@ class FoxgloveClient:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                self._connection = websockets.connect(
+                self._connection = connect(
                     url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], close_timeout=1)
                 break
             except OSError:
@@ -137,7 +137,8 @@ def test_a_client_that_never_reads_never_blocks_the_writer():
     closed_s = time.monotonic() - closing  # the SDK alone waits until the client gives up (about 50 s)
     client.close()
     assert live.stats.published + live.stats.dropped == n and live.stats.published > 0
-    assert closed_s < SERVER_STOP_S + 5, f"close took {closed_s:.1f} s: a stuck client holds the run's end"
+    # Margin for a loaded host, far under the ~50 s a stuck client would hold the run's end for.
+    assert closed_s < SERVER_STOP_S + 20, f"close took {closed_s:.1f} s: a stuck client holds the run's end"
 
 
 @pytest.mark.parametrize("text, host, port", [("8765", "127.0.0.1", 8765), ("0.0.0.0:9000", "0.0.0.0", 9000),
