@@ -38,8 +38,11 @@ def test_two_scenarios_run_at_once_each_with_its_verdict(tmp_path: Path, capsys)
     assert [(e["passed"], e["exit_code"]) for e in entries] == [(False, 1), (True, 0)]
     assert entries[0]["failures"] == ["link failures: 0 failed exchange(s), bounds [1, 100]"]
     assert "amos-hil: expects-failures failed" in err
-    runs = sorted(p.name.rsplit("-", 2)[0] for p in (tmp_path / "runs").iterdir())
+    folders = [p for p in (tmp_path / "runs").iterdir() if p.is_dir() and not p.is_symlink()]  # not runs/latest
+    runs = sorted(p.name.rsplit("-", 2)[0] for p in folders)
     assert runs == ["expects-failures", "walks"]  # each its own run folder
+    index = (tmp_path / "runs" / "index.html").read_text(encoding="utf-8")  # two runs ending at once: both listed
+    assert "2 run(s), 1 passed, 1 failed" in index and all(p.name in index for p in folders)
     for entry in entries:
         assert Path(entry["capture"]).is_file()
 
