@@ -38,9 +38,14 @@ def test_two_scenarios_run_at_once_each_with_its_verdict(tmp_path: Path, capsys)
     assert [(e["passed"], e["exit_code"]) for e in entries] == [(False, 1), (True, 0)]
     assert entries[0]["failures"] == ["link failures: 0 failed exchange(s), bounds [1, 100]"]
     assert "amos-hil: expects-failures failed" in err
-    folders = [p for p in (tmp_path / "runs").iterdir() if p.is_dir() and not p.is_symlink()]  # not runs/latest
+    folders = [p for p in (tmp_path / "runs").iterdir()
+               if p.is_dir() and not p.is_symlink() and not p.name.startswith("batch-")]  # not runs/latest
     runs = sorted(p.name.rsplit("-", 2)[0] for p in folders)
     assert runs == ["expects-failures", "walks"]  # each its own run folder
+    (outputs,) = (tmp_path / "runs").glob("batch-*")  # and each run's output, kept
+    assert sorted(p.name for p in outputs.iterdir()) == ["00-expects-failures.err", "00-expects-failures.out",
+                                                          "01-walks.err", "01-walks.out"]
+    assert json.loads((outputs / "01-walks.out").read_text())["passed"] is True
     index = (tmp_path / "runs" / "index.html").read_text(encoding="utf-8")  # two runs ending at once: both listed
     assert "2 run(s), 1 passed, 1 failed" in index and all(p.name in index for p in folders)
     for entry in entries:
