@@ -95,7 +95,7 @@ def walk(scenario: Scenario, terrain: str, gait: str, seed: int, work: Path,
                                   segments=(Segment(terrain, 1000.0, gait),), camera=Camera("none"), faults={},
                                   mode="lockstep")
     uniform = dataclasses.replace(fixed_scenario(uniform, gait, work), duration_s=seconds)
-    result = run_scenario(uniform, runs_dir=work, report=False)
+    result = run_scenario(uniform, runs_dir=work)
     e = result.evaluation.segments[0].energy_J_per_m
     if e is None:
         raise BoundsError(f"{gait} on {terrain} (seed {seed}): the {seconds:g} s walk is too short to measure")
