@@ -222,8 +222,9 @@ def _rig_run(scenario: Scenario, rig: Rig, args: list[str], phases: dict[str, fl
 
 
 def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Path | None, data: Path | None,
-                  phases: dict[str, float], stop_at_m: float | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Start the emulator, run the stack against it (until the body reaches stop_at_m); (summary, truth)."""
+                  phases: dict[str, float], stop_at_m: float | None = None
+                  ) -> tuple[dict[str, Any], list[dict[str, Any]], Path]:
+    """Start the emulator, run the stack against it (until the body reaches stop_at_m); (summary, truth, truth file)."""
     emulator = None
     try:
         emulator, link_args = _start_emulator(scenario, run_dir, model, data, phases)
@@ -235,7 +236,7 @@ def _emulator_run(scenario: Scenario, run_dir: Path, args: list[str], model: Pat
             if cpu is not None:
                 phases["emulator_cpu_s"] = cpu
             emulator.stop()
-    return summary, read_truth(emulator.truth)
+    return summary, read_truth(emulator.truth), emulator.truth
 
 
 #: A check added to a walk's evaluation by whoever runs the walk (a session: hil.session), given
@@ -334,11 +335,14 @@ def run_scenario(
     run_dir = _run_dir(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock, live)
     with BenchLogs() as logs:
+        truth_file = None
         if rig is None:
-            summary, truth = _emulator_run(scenario, run_dir, args, model, data, phases, stop_at_m)
+            summary, truth, truth_file = _emulator_run(scenario, run_dir, args, model, data, phases, stop_at_m)
         else:
             summary, truth = _rig_run(scenario, rig, args, phases), []
         evaluation, obs, capture, diagram, source = _check_run(scenario, run_dir, summary, truth, rig, phases,
                                                                amendments, logs.entries)
+    if truth_file is not None and truth:
+        truth_file.unlink(missing_ok=True)  # the capture holds it (/emulator/truth): no second copy in runs/
     return BenchResult(scenario, evaluation, summary, run_dir, capture, diagram, time.perf_counter() - t0,
                        {k: round(v, 3) for k, v in phases.items()}, boundaries=source, observation=obs)

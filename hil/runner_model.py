@@ -3,9 +3,11 @@
 Camera images (``[camera] images = "auto"``): the terrain data folder —
 ``$AMOS_TERRAIN_DATA`` or ``--data``, default ../shared/data/terrain — where
 it exists, else textures generated once by ``amos-emulator textures`` into
-``models/textures/``. A terrain model is trained when none exists, one per
-image source (``models/bench-terrain-<key>.npz`` for the real images,
-``models/bench-generated-<key>.npz`` for the textures): on the first 80 % of
+``models/terrain-textures/``, of the classes the gait table has a group for
+(those of the real images), so the rig path takes their model too. A terrain
+model is trained when none exists, one per image source
+(``models/bench-terrain-<key>.npz`` for the real images,
+``models/bench-textures-<key>.npz`` for the textures): on the first 80 % of
 each class's name-sorted files, while the emulator shows the last 20 %. The
 key changes with the training code, its parameters and the training images
 (model_key), so a model made by other code or of other images is never used.
@@ -13,18 +15,17 @@ key changes with the training code, its parameters and the training images
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import logging
 import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from importlib.resources import files
 from importlib.resources.abc import Traversable
 from pathlib import Path
+
+from filelock import FileLock
 
 from hil.paths import DATA_ENV, MODELS_DIR, SHARED_TERRAIN
 from hil.runner_processes import RunnerError, run_tool
@@ -37,6 +38,9 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 TRAIN_PER_CLASS = 40
 #: Generated textures per class when the real images are absent (the first 80 % train).
 TEXTURES_PER_CLASS = 60
+#: Where they go: the classes of amos.vision.groups.TERRAIN_GROUPS only (an older ``models/textures``
+#: also held mud and fine_gravel, which no gait group takes).
+TEXTURES_DIR = "terrain-textures"
 #: The package whose source is the training code (its every module goes into the model key).
 TRAINING_PACKAGE = "amos.vision"
 #: The bench model's parameters (amos.vision.TerrainClassifier); chosen with
@@ -86,7 +90,7 @@ def image_source(scenario: Scenario, work: Path = MODELS_DIR, data: Path | None 
     if images == "auto":
         log.warning("no terrain images at %s: using generated textures", folder)
     if images in ("auto", "generated"):
-        return generated_textures(work / "textures", TEXTURES_PER_CLASS)
+        return generated_textures(work / TEXTURES_DIR, TEXTURES_PER_CLASS)
     path = Path(images)
     if not path.is_absolute() and scenario.path is not None:
         path = scenario.path.parent / path
@@ -96,23 +100,25 @@ def image_source(scenario: Scenario, work: Path = MODELS_DIR, data: Path | None 
 
 
 def generated_textures(dest: Path, per_class: int = TEXTURES_PER_CLASS) -> Path:
-    """Labelled textures from `amos-emulator textures` (made once per folder).
+    """Labelled textures from `amos-emulator textures` of every class with a terrain group (made once per folder).
 
     The tool publishes the whole folder at once and keeps another run's copy
     when two make it together, so concurrent first runs are safe.
     """
     if not dest.is_dir():
         log.warning("generating %d terrain textures per class into %s (once)", per_class, dest)
-        run_tool([sys.executable, "-m", "emulator", "textures", "--out", dest, "--per-class", per_class],
-                 "amos-emulator textures")
+        from amos.vision.groups import TERRAIN_GROUPS
+
+        run_tool([sys.executable, "-m", "emulator", "textures", "--out", dest, "--per-class", per_class,
+                  "--classes", ",".join(sorted(TERRAIN_GROUPS))], "amos-emulator textures")
     return dest
 
 
 def default_model(images: Path, image_range: str | None = None) -> Path:
     """The bench's model file for an image source and the block it trains on (see model_key)."""
     images = Path(images).resolve()
-    if images == (MODELS_DIR / "textures").resolve():
-        name = "generated"
+    if images == (MODELS_DIR / TEXTURES_DIR).resolve():
+        name = "textures"
     elif images == SHARED_TERRAIN.resolve():
         name = "terrain"
     else:
@@ -162,21 +168,10 @@ def ensure_model(model: Path, images: Path, image_range: str | None) -> Path:
     if model.is_file():
         return model
     model.parent.mkdir(parents=True, exist_ok=True)
-    with _exclusive(model.with_name(f".{model.name}.lock")):
+    with FileLock(model.with_name(f".{model.name}.lock")):  # across processes; released if one dies
         if not model.is_file():
             _train_bench_model(model, images, image_range)
     return model
-
-
-@contextmanager
-def _exclusive(path: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``path`` (created if missing) across processes."""
-    with open(path, "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _train_bench_model(model: Path, images: Path, image_range: str | None) -> None:

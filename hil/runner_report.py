@@ -10,6 +10,7 @@ from typing import Any
 from amos.exit_codes import EXIT_ERROR, EXIT_INCOMPLETE, EXIT_OK
 
 from hil.assertions import INTERRUPTED, Evaluation
+from hil.report_html import REPORT_FILE
 from hil.scenario import Scenario
 
 
@@ -112,7 +113,10 @@ def format_table(result: BenchResult) -> str:
     if ev.missing:
         lines += ["", f"incomplete: {len(ev.missing)} demanded check(s) could not run: "
                       + ", ".join(c.name for c in ev.missing)]
-    lines += ["", f"capture       {result.capture}", f"gait diagram  {result.diagram}"]
+    kept = "" if Path(result.capture).is_file() else " (not kept: --keep failed)"
+    lines += ["", f"capture       {result.capture}{kept}", f"gait diagram  {result.diagram}"]
+    if (report := Path(result.run_dir) / REPORT_FILE).is_file():
+        lines.append(f"report        {report}")
     return "\n".join(lines)
 
 

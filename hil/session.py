@@ -7,24 +7,33 @@ at once on the emulator (hil.runner_batch). A check one walk cannot make
 alone is added here: ``[expect] adaptive_saving_min`` walks the course again
 with each fixed gait (hil.compare) and its result joins the run's checks
 before the capture is written. The verdict is the exit code: 0 passed,
-1 failed, 5 skipped, 6 incomplete, 130 interrupted.
+1 failed, 5 skipped, 6 incomplete, 130 interrupted. A scenario is a file or a
+packaged scenario's name (hil.catalog). Each run of the command line gets its
+HTML report and a place in ``runs/index.html`` (hil.report_html), and
+``--keep failed`` drops a passed run's captures.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 from typing import Any
 
 from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
+from hil.catalog import resolve
 from hil.compare import with_saving_check
 from hil.paths import DATA_ENV, DEFAULT_RUNS
+from hil.report_html import KEEP, publish_run
 from hil.runner import Amendment, RunnerError, ScenarioSkipped, run_scenario
 from hil.runner_marks import Operator
 from hil.runner_report import BenchResult, format_table, verdict_exit
 from hil.scenario import Scenario, load_scenario
+from hil.templating import ReportError
+
+log = logging.getLogger(__name__)
 
 
 def amendments_for(scenario: Scenario, *, port: str | None = None, model: Path | None = None,
@@ -39,20 +48,34 @@ def amendments_for(scenario: Scenario, *, port: str | None = None, model: Path |
     return (saving,)
 
 
-def run_checked(scenario: Scenario | str | Path, **kwargs: Any) -> BenchResult:
-    """run_scenario with the scenario's amendments (see amendments_for), unless ``amendments`` is given."""
+def run_checked(scenario: Scenario | str | Path, *, report: bool = False, keep: str = "all",
+                **kwargs: Any) -> BenchResult:
+    """run_scenario with the scenario's amendments (see amendments_for), unless ``amendments`` is given.
+
+    report: write the run's HTML report and update the runs index (hil.report_html; the command line
+    always does); keep="failed" then removes a passed run's captures.
+    """
+    if keep not in KEEP:
+        raise RunnerError(f"--keep must be one of {', '.join(KEEP)}, got {keep!r}")
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     kwargs.setdefault("amendments", amendments_for(scenario, port=kwargs.get("port"), model=kwargs.get("model"),
                                                    data=kwargs.get("data")))
-    return run_scenario(scenario, **kwargs)
+    result = run_scenario(scenario, **kwargs)
+    if report:
+        try:
+            publish_run(result, keep)
+        except (ReportError, OSError) as exc:  # the run, its capture and its verdict stand without the pages
+            log.error("no HTML report for %s: %s", result.run_dir, exc)
+    return result
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("run", help="run a scenario against the emulator or a real robot",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", type=Path, nargs="+", metavar="SCENARIO",
-                   help="scenario TOML (hil/scenarios/*.toml); several run one by one, or --jobs at once")
+    p.add_argument("scenario", nargs="+", metavar="SCENARIO",
+                   help="scenario TOML file, or a packaged scenario's name (amos-hil list: fig12a, ...); "
+                        "several run one by one, or --jobs at once")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="with several scenarios: run N at once on the emulator, each with its own emulator "
                         "and stack (default 1)")
@@ -73,7 +96,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path,
                    help=f"terrain image folder <class>/<image> (default ${DATA_ENV}, else ../shared/data/terrain; "
                         "missing: generated textures)")
-    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="folder for run captures (default runs/)")
+    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS,
+                   help="folder for run folders, index.html and the latest link (default runs/)")
+    p.add_argument("--keep", choices=KEEP, default="all",
+                   help="which runs keep their captures: all (default), or failed (a passed run keeps its "
+                        "report, table and pictures, not its captures)")
     p.add_argument("--live", metavar="[HOST:]PORT",
                    help="serve the stack's topics to Foxglove over WebSocket while it runs (host default "
                         "127.0.0.1; 0.0.0.0:PORT serves other machines)")
@@ -84,6 +111,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _main(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise RunnerError(f"--jobs must be at least 1, got {args.jobs}")
+    args.scenario = [resolve(s) for s in args.scenario]  # a name: the packaged scenario
     if len(args.scenario) > 1:
         from hil.runner_batch import run_batch
 
@@ -98,7 +126,7 @@ def _main(args: argparse.Namespace) -> int:
     try:
         result = run_checked(args.scenario[0], port=args.port, runs_dir=args.runs, model=args.model,
                              camera=args.camera, data=args.data, clock=args.clock, marks=args.marks,
-                             operator=operator, live=args.live)
+                             operator=operator, live=args.live, report=True, keep=args.keep)
     except ScenarioSkipped as exc:
         if args.json:
             print(json.dumps({"scenario": exc.scenario, "skipped": exc.reason}, indent=2))

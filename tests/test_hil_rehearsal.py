@@ -20,7 +20,8 @@ from pathlib import Path
 import pytest
 
 from amos.exit_codes import EXIT_INCOMPLETE
-from hil.runner_model import default_model, ensure_model, image_source
+from hil.paths import DATA_ENV
+from hil.runner_model import TEXTURES_DIR, default_model, ensure_model, image_source
 from hil.runner_capture import TruthTail
 from hil.runner_processes import CAMERA_SIZE, EMULATOR_START_S
 from hil.scenario import Scenario, load_scenario
@@ -79,9 +80,8 @@ class TruthOperator(threading.Thread):
 
 @pytest.fixture
 def terrain_images(terrain_dir: Path) -> None:
-    """Rehearsals need the real terrain images (the data rule, tests/conftest.py): the rig path checks
-    the model against the gait table, and the generated textures' model has classes (mud,
-    fine_gravel) it rightly refuses."""
+    """These rehearsals compare with runs measured on the real terrain images (the data rule,
+    tests/conftest.py); test_the_rehearsal_works_without_the_terrain_images needs none."""
 
 
 def rehearse(name: str, work: Path, late: int = 0, path: Path | None = None,
@@ -111,8 +111,22 @@ def rehearse(name: str, work: Path, late: int = 0, path: Path | None = None,
 
 def rehearsal_json(name: str, work: Path, late: int = 0) -> dict:
     proc = rehearse(name, work, late)
-    assert proc.returncode in (0, 1), proc.stderr
+    assert proc.returncode in (0, 1) and proc.stdout, proc.stderr
     return json.loads(proc.stdout)
+
+
+@pytest.mark.timeout(1800)
+def test_the_rehearsal_works_without_the_terrain_images(monkeypatch, tmp_path: Path) -> None:
+    """Issue 23: on a fresh clone without ../shared/data the rehearsal uses the generated textures of
+    the gait table's classes and the model the bench trains on them, and the rig path takes it."""
+    monkeypatch.setenv(DATA_ENV, str(tmp_path / "no-terrain-images"))
+    scenario = load_scenario(SCENARIOS / "fig12b.toml")
+    assert image_source(scenario).name == TEXTURES_DIR
+    rig = rehearsal_json("fig12b", tmp_path)
+    assert rig["boundaries"] == "marks (file)" and rig["passed"], rig["failures"]
+    assert [s["observed_gait"] for s in rig["segments"]] == [s.gait for s in scenario.segments]
+    report = (Path(rig["run_dir"]) / "report.html").read_text(encoding="utf-8")  # its page, switch included
+    assert 'class="verdict passed"' in report and 'id="transitions"' in report and "tetrapod" in report
 
 
 def _span_energy(result, i: int) -> float:

@@ -32,7 +32,6 @@ from pathlib import Path
 
 import numpy as np
 
-import amos
 from amos.camera import open_recovering
 from amos.capture import CaptureError, CaptureLogHandler, CommandsRecord, NeuronsRecord, Recorder, SensorsRecord, StopReason
 from amos.capture.live import LiveView, parse_live_address
@@ -62,6 +61,7 @@ from amos.runtime.sched import (
 )
 from amos.runtime.signals import loop_running, signal_of
 from amos.runtime.vision_feed import VisionFeed
+from amos.version import build_info
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +83,7 @@ def run_metadata(config: RunConfig, table_source: str) -> dict[str, str]:
 
     meta = {
         "scenario": config.scenario,
-        "amos_version": amos.__version__,
+        **build_info(),  # amos_version, amos_commit
         "python": platform.python_version(),
         "numpy": np.__version__,
         "opencv": cv2.__version__,

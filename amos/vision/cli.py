@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 from amos.vision.options import FEATURES, KERNELS
 
@@ -42,10 +44,13 @@ def register(subparsers) -> None:
 
     evaluate = sub.add_parser(
         "evaluate",
-        help="accuracy on DATA_DIR: the held-out block the model recorded at training, else every image",
+        help="accuracy on every image of DATA_DIR (--held-out: only the block the model held out at training)",
     )
     evaluate.add_argument("model", metavar="MODEL")
     evaluate.add_argument("data_dir", metavar="DATA_DIR")
+    evaluate.add_argument("--held-out", action="store_true",
+                          help="score only the files the model recorded as held out (for the folder it trained on)")
+    evaluate.add_argument("--plot", metavar="PNG", help="also draw the confusion matrix into this PNG file")
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(func=_evaluate)
 
@@ -63,6 +68,14 @@ def register(subparsers) -> None:
     experiments.add_argument("--progress", action="store_true", help="progress bars on stderr")
     experiments.add_argument("--json", action="store_true", help="print the written files and runtime as JSON")
     experiments.set_defaults(func=_experiments)
+
+
+def _bars() -> bool:
+    """Progress bars only on a terminal: a CI log or a bench run's captured stderr gets none."""
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 def _experiments(args: argparse.Namespace) -> int:
@@ -84,7 +97,7 @@ def _train(args: argparse.Namespace) -> int:
     check_writable(args.out)  # before the training, not after it
     split = {"test_blocks": 0, "folds": args.folds} if args.all else {}
     model, report = train_classifier(
-        args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=True, **split, **params
+        args.data_dir, features=args.features, train_per_class=args.train_per_class, seed=args.seed, progress=_bars(), **split, **params
     )
     model.save(args.out)
     if args.json:
@@ -117,11 +130,28 @@ def _evaluate(args: argparse.Namespace) -> int:
     from amos.vision.classifier import load_model
     from amos.vision.training import evaluate_folder
 
-    result = evaluate_folder(load_model(args.model), args.data_dir, progress=not args.json)
+    scope = "held-out" if args.held_out else "all"
+    result = evaluate_folder(load_model(args.model), args.data_dir, progress=_bars(), scope=scope)
+    if args.plot:
+        from amos.vision.confusion_plot import plot_confusion
+
+        scored = "held-out block" if result.scope == "held-out" else "every image"
+        plot_confusion(result, args.plot, f"{Path(args.model).name} on {Path(args.data_dir).name}/ ({scored})")
     if args.json:
-        print(json.dumps(result.to_dict()))
+        print(json.dumps(result.to_dict() | ({"plot": args.plot} if args.plot else {})))
     else:
-        print(f"accuracy {result.accuracy:.3f} on {result.n} images ({result.skipped} skipped)")
+        print(f"accuracy {result.accuracy:.3f} on {_scope_text(result)} of {args.data_dir} ({result.skipped} skipped)")
         for name, stats in result.per_class.items():
-            print(f"  {name:>12}: recall {stats['recall']:.3f}, precision {stats['precision']:.3f}, n {stats['n']}")
+            if stats["n"]:
+                print(f"  {name:>12}: recall {stats['recall']:.3f}, precision {stats['precision']:.3f}, n {stats['n']}")
+            else:
+                print(f"  {name:>12}: no images")
+        if args.plot:
+            print(f"confusion matrix: {args.plot}")
     return 0
+
+
+def _scope_text(result) -> str:
+    if result.scope == "held-out":
+        return f"the model's held-out block: {result.n} of {result.folder_images} images"
+    return f"every image: {result.n}"
