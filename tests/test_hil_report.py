@@ -76,7 +76,7 @@ def _browser(profile: Path):
         if os.environ.get("CI"):  # .ci/run's bootstrap installs it: missing there is a failure
             pytest.fail(f"no headless browser in CI: {HOW}", pytrace=False)
         pytest.skip(f"no headless browser: {HOW}")
-    webdriver = pytest.importorskip("selenium.webdriver", reason="pip install selenium (the test extras)")
+    from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
     options = webdriver.ChromeOptions()
