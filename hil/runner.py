@@ -117,6 +117,7 @@ def stack_args(scenario: Scenario, record: Path, clock: str, live: str | None = 
     args = [
         "--duration", f"{scenario.duration_s:g}", "--clock", clock,
         "--frame-every", str(scenario.frame_every), "--record", str(record),
+        "--classifier-latency-steps", str(scenario.classifier_latency_steps),
         "--scenario", scenario.name,
     ]
     if clock == "realtime":

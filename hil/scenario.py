@@ -8,6 +8,7 @@ A scenario is TOML::
     mode = "lockstep"                # or "realtime"
     seed = 1                         # emulator seed
     frame_every = 4                  # classify every K-th control step
+    classifier_latency_steps = 1     # lockstep: a frame's class applies L steps after it (default 1)
     gaits = "default"                # the packaged gait table, or a TOML path (relative to this file)
     start_c = 0.19                   # optional: c before the first classification
     requires = "emulator"            # optional: the scenario cannot run on the real robot
@@ -71,7 +72,7 @@ MODES = ("lockstep", "realtime")
 EXITS = ("ok", "link-lost", "link-failures", "interrupted", "error")
 _FAULT_KEYS = {"corrupt_rate", "drop_rate", "late_rate", "late_ms", "stuck_servo", "disconnect_at"}
 _TOP_KEYS = {
-    "name", "description", "duration_s", "mode", "seed", "frame_every", "gaits", "start_c",
+    "name", "description", "duration_s", "mode", "seed", "frame_every", "classifier_latency_steps", "gaits", "start_c",
     "camera", "segment", "faults", "expect", "requires", "requires_reason",
 }
 #: What a scenario may require: "emulator" (fault injection, ground truth).
@@ -144,6 +145,8 @@ class Scenario:
     description: str = ""
     seed: int = 1
     frame_every: int = 4
+    #: Lockstep: the classifier latency L in control steps (amos run --classifier-latency-steps).
+    classifier_latency_steps: int = 1
     gaits: str = "default"
     start_c: float | None = None
     camera: Camera = field(default_factory=Camera)
@@ -355,6 +358,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", path: Pa
         mode=mode,
         seed=r.integer(t.get("seed", 1), "seed", low=0, high=MAX_SEED),
         frame_every=r.integer(t.get("frame_every", 4), "frame_every", low=1, high=MAX_FRAME_EVERY),
+        classifier_latency_steps=r.integer(t.get("classifier_latency_steps", 1), "classifier_latency_steps",
+                                           low=0, high=MAX_FRAME_EVERY),
         gaits=r.string(t.get("gaits", "default"), "gaits"),
         start_c=start_c,
         camera=camera,

@@ -54,27 +54,30 @@ def _folder(tmp_path: Path, files: list[Path]) -> Path:
     return folder
 
 
-def test_sustained_terrain_switches_the_gait_and_one_wrong_frame_does_not(trained, pty_board, tmp_path):
+@pytest.mark.parametrize("latency", [0, 1, 5])
+def test_sustained_terrain_switches_the_gait_and_one_wrong_frame_does_not(trained, pty_board, tmp_path, latency):
     model, sure = trained
-    # gravel, grass (one wrong frame), then gravel x3: one switch stiff → rough, at the 4th frame.
+    # gravel, grass (one wrong frame), then gravel x3: one switch stiff → rough, at the 4th frame (step 16),
+    # applied `latency` steps after that frame was taken.
     folder = _folder(tmp_path, sure["gravel"][:1] + sure["grass"][:1] + sure["gravel"][1:4])
     capture = tmp_path / "run.mcap"
     config = RunConfig(
-        port=pty_board.path, camera=str(folder), clock="lockstep", frame_every=4,
+        port=pty_board.path, camera=str(folder), clock="lockstep", frame_every=4, classifier_latency_steps=latency,
         duration_s=1.0, hysteresis_frames=3, confidence_threshold=0.5, record=capture,
     )
     summary = run_stack(config, classifier=model)
     assert summary.exit_code == EXIT_OK and summary.classifications == 5
     assert [s["group"] for s in summary.gait_switches] == ["rough"]
     switch = summary.gait_switches[0]
-    assert switch["step"] == 16 and switch["frame"] == 4 and switch["c"] == 0.06
+    assert switch["step"] == 16 + latency and switch["frame"] == 4 and switch["c"] == 0.06
     assert "3 consecutive" in switch["reason"]
     assert summary.c == 0.06 and summary.gait == "tetrapod"
     assert "camera ended" in " ".join(summary.warnings)
     cap = read_capture(capture)
+    assert cap.metadata["amos"]["classifier_latency_steps"] == str(latency)
     cs = [m.message["c"] for m in cap.topic("/control/commands")]
-    # The switch takes effect on the step whose classification triggered it.
-    assert cs[:16] == [0.19] * 16 and cs[16:] == [0.06] * (27 - 16)
+    # The switch takes effect on the step its classification is applied at: the frame's step + latency.
+    assert cs[:16 + latency] == [0.19] * (16 + latency) and cs[16 + latency:] == [0.06] * (27 - 16 - latency)
     images = cap.topic("/camera/image")
     t0 = cap.topic("/control/commands")[0].log_time_ns  # step 0: the run's wall-clock start
     assert len(images) == 5 and images[0].log_time_ns == t0 and images[1].log_time_ns == t0 + 4 * 37_200_000
@@ -84,6 +87,9 @@ def test_sustained_terrain_switches_the_gait_and_one_wrong_frame_does_not(traine
     assert decisions[0]["reason"].startswith("start") and decisions[1]["group"] == "rough"
     cls = cap.topic("/vision/classification")
     assert [m.message["terrain"] for m in cls] == ["gravel", "grass", "gravel", "gravel", "gravel"]
+    # Each classification is stamped with its frame's time and names the step it was applied at.
+    assert [m.message["step"] for m in cls] == [4 * k + latency for k in range(5)]
+    assert [m.log_time_ns - t0 for m in cls] == [4 * k * 37_200_000 for k in range(5)]
 
 
 def test_lockstep_runs_are_repeatable(trained, tmp_path):

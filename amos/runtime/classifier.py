@@ -2,8 +2,11 @@
 
 Free-running (real time): the worker reads and classifies frames as fast as it
 can; the loop polls the results and never waits. On request (lockstep): the
-loop asks for one frame every k steps and waits for its classification, so the
-classifier's rate is fixed in simulated time.
+loop asks for one frame every k steps and waits only until the frame is taken
+(``wait_taken``: the emulator's state is in the picture); the classification
+runs while the loop goes on, and the loop waits for its result at the step it
+is due (``amos.runtime.vision_feed``), so the classifier's rate and latency are
+fixed in simulated time.
 
 A camera or classifier failure becomes a ``VisionResult`` with ``error`` set
 and ``kind`` saying what failed; the worker carries on with the next frame.
@@ -96,6 +99,7 @@ class VisionWorker:
         self._on_frame = on_frame
         self._requests: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._results: queue.SimpleQueue[VisionResult] = queue.SimpleQueue()
+        self._taken: queue.SimpleQueue[int] = queue.SimpleQueue()  # on request: the step of each frame read
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="vision-worker", daemon=True)
 
@@ -131,6 +135,21 @@ class VisionWorker:
                     return None
         return None
 
+    def wait_taken(self, step: int, timeout_s: float, stop: threading.Event | None = None) -> bool:
+        """Wait until the frame requested at ``step`` is read (or failed to be); False after ``timeout_s``
+        (or once ``stop`` is set). Signals of earlier requests, given up on, are passed over."""
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                taken = self._taken.get(timeout=min(left, 0.1))
+            except queue.Empty:
+                if stop is not None and stop.is_set():
+                    return False
+                continue
+            if taken == step:
+                return True
+        return False
+
     def stop(self, join_timeout_s: float = 2.0) -> bool:
         """Stop the thread; False if it is stuck (in the classifier) past the timeout."""
         self._stop.set()
@@ -161,7 +180,11 @@ class VisionWorker:
     def _one_frame(self, step: int | None, log_time: int) -> VisionResult:
         index = -1
         try:
-            frame = self._camera.read()
+            try:
+                frame = self._camera.read()
+            finally:
+                if step is not None:  # on request: the loop may go on
+                    self._taken.put(step)
             if frame is None:
                 return VisionResult(-1, step, log_time, time.perf_counter(), ended=True)
             index = frame.index

@@ -38,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="realtime: wall-clock 26.8 Hz; lockstep: as fast as the emulator answers (default %(default)s)")
     p.add_argument("--frame-every", type=int, default=default["frame_every"], metavar="K",
                    help="lockstep: classify one camera frame every K control steps (default %(default)s)")
+    p.add_argument("--classifier-latency-steps", type=int, default=default["classifier_latency_steps"], metavar="L",
+                   help="lockstep: apply a frame's classification L control steps after the frame was taken; "
+                        "the classifier runs beside the loop meanwhile (0: wait for it; default %(default)s)")
     p.add_argument("--walk", choices=[w.name.lower() for w in Walk], default=default["walk"].name.lower())
     p.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the run to MCAP")
     p.add_argument("--confidence", type=float, default=default["confidence_threshold"],
@@ -74,6 +77,7 @@ def _run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         clock=args.clock,
         frame_every=args.frame_every,
+        classifier_latency_steps=args.classifier_latency_steps,
         walk=Walk[args.walk.upper()],
         record=args.record,
         confidence_threshold=args.confidence,

@@ -35,6 +35,9 @@ class RunConfig:
     source or None. model: terrain model file or None (then the gait table's
     default c). gaits: gait table file or None (the paper's). duration_s:
     None runs until stopped. frame_every: lockstep only, one frame per k steps.
+    classifier_latency_steps: lockstep only, L: a frame taken at step k is
+    classified beside the loop and applied at step k + L (0: the loop waits
+    for it at step k); real time keeps the wall clock's own latency.
     record: MCAP path or None. rt_priority: real time only, SCHED_FIFO priority
     (1..99) for the loop's thread, 0 for normal scheduling. scenario and
     metadata go into the capture.
@@ -47,6 +50,7 @@ class RunConfig:
     duration_s: float | None = None
     clock: str = "realtime"
     frame_every: int = 10
+    classifier_latency_steps: int = 1
     walk: Walk = Walk.FORWARD
     record: Path | None = None
     confidence_threshold: float = 0.5
@@ -74,6 +78,8 @@ class RunConfig:
                             ("--max-link-failures", self.max_link_failures)):
             if not 1 <= value <= MAX_COUNT:
                 raise RunError(f"{flag} must be in 1..{MAX_COUNT}, got {value}")
+        if not 0 <= self.classifier_latency_steps <= MAX_COUNT:
+            raise RunError(f"--classifier-latency-steps must be in 0..{MAX_COUNT}, got {self.classifier_latency_steps}")
         if self.model is not None and self.camera is None:
             raise RunError("--model needs --camera: there is nothing to classify")
         if not 0 <= self.rt_priority <= 99:

@@ -2,7 +2,8 @@
 
 ``run_stack(config)`` opens everything, runs the control loop on the run's
 clock and returns a ``RunSummary``. Each step: take the vision results that
-are ready (lockstep: ask for a frame every k steps and wait for it), let the
+are ready (lockstep: ask for a frame every k steps, apply each frame's result
+L steps after it, waiting for it then if need be), let the
 selector switch the gait, step the controller, exchange one motor frame and
 one sensor reply with the board, record it all.
 
@@ -93,6 +94,7 @@ def run_metadata(config: RunConfig, table_source: str) -> dict[str, str]:
         "gaits": table_source,
         "clock": config.clock,
         "frame_every": str(config.frame_every),
+        "classifier_latency_steps": str(config.classifier_latency_steps),
         "port": config.port,
         "camera": config.camera or "none",
         "walk": config.walk.name.lower(),
@@ -366,7 +368,7 @@ def _open(stack: contextlib.ExitStack, config: RunConfig, selector: GaitSelector
         rec.attach_live(live)
         _log_into(stack, CaptureLogHandler(live, lambda: clock.log_time_ns(rec.step)))
     feed = VisionFeed(None, selector, rec, lockstep=clock.lockstep, frame_every=config.frame_every,
-                      timeout_s=config.classifier_timeout_s)
+                      timeout_s=config.classifier_timeout_s, latency_steps=config.classifier_latency_steps)
     controller = Controller(c=selector.c, walk=config.walk)
     parts = RunParts(config, clock, controller, selector, LinkWatchdog(config.max_link_failures), link, rec, feed, stop)
     return parts, problems

@@ -1,16 +1,24 @@
 """The loop's side of vision: take the worker's results, count them, let the selector switch.
 
-Real time: every result that is ready is taken, the loop never waits.
-Lockstep: one frame is asked for every ``frame_every`` steps and waited for
-(at most ``classifier_timeout_s``). Errors and dropped frames keep the last
-gait; they are counted by kind and reported as events, never raised.
+Real time: every result that is ready is taken, the loop never waits; the
+latency is the wall clock's own.
+Lockstep: one frame is asked for every ``frame_every`` steps; the loop waits
+until the frame is taken, never for its classification then. The result of
+the frame taken at step k is applied at step k + ``latency_steps`` exactly (the
+classifier latency in control steps, as on the robot, where the classifier is
+never waited for): it is held if it is in early, waited for (at most
+``classifier_timeout_s``) if it is not. With ``latency_steps`` 0 the loop waits
+for each frame's result at the frame's own step. A result given up on (timed
+out) stops the requests until some result comes, and is applied when it comes.
+Errors and dropped frames keep the last gait; they are counted by kind and
+reported as events, never raised.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,35 +47,67 @@ class VisionFeed:
     """Results of ``worker`` into ``selector``, recorded on ``rec``."""
 
     def __init__(self, worker: VisionWorker | None, selector: GaitSelector, rec: RunRecorder, *,
-                 lockstep: bool, frame_every: int, timeout_s: float) -> None:
+                 lockstep: bool, frame_every: int, timeout_s: float, latency_steps: int = 1) -> None:
         self.worker = worker
         self.selector = selector
         self.rec = rec
         self.lockstep = lockstep
         self.frame_every = frame_every
         self.timeout_s = timeout_s
+        self.latency_steps = latency_steps
         self.tally = VisionTally(time.perf_counter())
+        self._inflight: deque[int] = deque()  # lockstep: steps of the frames whose results are not applied yet
+        self._held: dict[int, VisionResult] = {}  # their results in so far, by step
 
     def keeping(self) -> str:
         return f"keeping gait {self.selector.gait} (c={self.selector.c:g})"
 
     def poll(self, step: int, stop: threading.Event) -> None:
-        """Take what is ready (lockstep: ask for this step's frame and wait for it)."""
+        """Take what is ready (lockstep: ask for this step's frame, apply the results due now)."""
         if self.worker is None:
             return
-        results = self.worker.poll()
-        tally = self.tally
+        for result in self.worker.poll():
+            self._arrived(result)
         if self.lockstep:
-            if results:
-                tally.pending = False
-            if step % self.frame_every == 0 and not (tally.pending or tally.camera_ended):
-                self.worker.request(step, self.rec.t_ns)
-                result = self.worker.wait(self.timeout_s, stop)
-                tally.pending = result is None
-                results += [result] if result is not None else []
-        for result in results:
-            self.take(result)
+            self._lockstep(step, stop)
         self._check_silence()
+
+    def _arrived(self, result: VisionResult) -> None:
+        """A result from the worker: held until its step is due (lockstep), else taken now."""
+        if not self.lockstep:
+            self.take(result)
+            return
+        self.tally.pending = False
+        if result.request_step is not None and result.request_step in self._inflight:
+            self._held[result.request_step] = result
+        else:  # given up on earlier: applied as it comes
+            self.take(result)
+
+    def _lockstep(self, step: int, stop: threading.Event) -> None:
+        tally, worker = self.tally, self.worker
+        if step % self.frame_every == 0 and not (tally.pending or tally.camera_ended):
+            worker.request(step, self.rec.t_ns)
+            self._inflight.append(step)
+            if not worker.wait_taken(step, self.timeout_s, stop):
+                self._give_up()
+                return
+        while self._inflight and self._inflight[0] + self.latency_steps <= step:
+            due = self._inflight[0]
+            while due not in self._held:
+                result = worker.wait(self.timeout_s, stop)
+                if result is None:
+                    self._give_up()
+                    return
+                self._arrived(result)
+            self._inflight.popleft()
+            self.take(self._held.pop(due))
+
+    def _give_up(self) -> None:
+        """No answer within the timeout: no more requests until one comes; what is in is applied now."""
+        self.tally.pending = True
+        self._inflight.clear()
+        for due in sorted(self._held):
+            self.take(self._held.pop(due))
 
     def _check_silence(self) -> None:
         tally = self.tally
