@@ -85,7 +85,8 @@ def test_snapshot_camera_drives_the_gait_selector(emulator, trained, terrain_dir
         classifier=model,
     )
     assert summary.exit_code == EXIT_OK and summary.steps == 81 and summary.link_failures == 0
-    assert summary.camera_frames == 17 and summary.classifications == 17
+    # 17 frames (steps 0, 5, …, 80); the last one's result is due at step 81, after the run.
+    assert summary.camera_frames == 17 and summary.classifications == 16
     cap = read_capture(capture)
     assert cap.complete and cap.topics["/camera/image"] == 17
     first = cap.topic("/camera/image")[0].message
@@ -101,7 +102,7 @@ def test_snapshot_camera_drives_the_gait_selector(emulator, trained, terrain_dir
     recorded = [(d.message["step"], d.message["group"], d.message["c"]) for d in cap.topic("/gait/decision")[1:]]
     assert recorded == expected
     assert (summary.group, summary.c) == (replay.group, replay.c)
-    assert [m.message["step"] for m in cap.topic("/vision/classification")] == list(range(0, 81, 5))
+    assert [m.message["step"] for m in cap.topic("/vision/classification")] == list(range(1, 81, 5))
     feet = [m.message["foot"] for m in cap.topic("/mboard/sensors")]
     assert len(feet) == 81 and all(len(f) == 6 for f in feet)
 

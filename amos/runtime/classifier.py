@@ -102,6 +102,8 @@ class VisionWorker:
         self._taken: queue.SimpleQueue[int] = queue.SimpleQueue()  # on request: the step of each frame read
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="vision-worker", daemon=True)
+        #: Frames read so far (a lockstep run may end before the last ones' results are due).
+        self.frames_read = 0
 
     def start(self) -> None:
         self._thread.start()
@@ -188,6 +190,7 @@ class VisionWorker:
             if frame is None:
                 return VisionResult(-1, step, log_time, time.perf_counter(), ended=True)
             index = frame.index
+            self.frames_read += 1
             if self._on_frame is not None:
                 self._on_frame(frame, log_time)
             if self._classifier is None:

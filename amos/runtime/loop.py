@@ -260,7 +260,7 @@ def _summary(parts: RunParts, stop: Stop, steps: int, times: tuple[float, float]
         group=parts.selector.group,
         gait=parts.selector.gait,
         gait_switches=tuple(tally.switches),
-        camera_frames=tally.frames,
+        camera_frames=max(tally.frames, parts.vision.worker.frames_read if parts.vision.worker else 0),
         classifications=tally.classifications,
         vision_errors=tally.errors,
         vision_problem=tally.problem,
