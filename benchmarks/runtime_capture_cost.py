@@ -2,8 +2,11 @@
 
 1. Lockstep against the emulator (no wire time, no camera): wall time per
    control step with and without ``--record``, alternating, several repeats.
-2. The loop's own recorder calls for one step (neurons, commands, tx, rx,
-   sensors), timed directly: µs per step, and the file bytes per step.
+2. The loop's own recording calls (neurons, commands, tx, rx, sensors: the
+   records built from real controller outputs and a decoded sensor reply,
+   encoded, written to MCAP with zstd): the process's CPU time per step
+   (caller and writer thread) with a capture minus without, and the file bytes
+   per step. ``--direct-only`` skips part 1.
 
     .venv/bin/python benchmarks/runtime_capture_cost.py --seconds 60 --repeats 3
 """
@@ -19,10 +22,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from amos.capture import TOPICS, Recorder
+from amos.capture import CommandsRecord, NeuronsRecord, Recorder, SensorsRecord
 from amos.runtime import RunConfig, run_stack
+from amos.runtime.recording import RunRecorder
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "mboard"
 
 
 def emulator(tmp: Path) -> tuple[subprocess.Popen, str]:
@@ -55,31 +59,57 @@ def lockstep_cost(seconds: float, repeats: int) -> dict:
             "overhead_ms_per_step": on - off, "all": per_step}
 
 
-def direct_cost(steps: int) -> dict:
-    neurons = {"step": 0, "c": 0.19, "walk": "forward", "cpg": [0.1, 0.2], "pcpg": [0.3, 0.4], "psn": [0.5, 0.6],
-               "premotor": {k: 0.1 for k in ("TR", "TL", "CR", "FTi_middle", "FTi_front_hind", "BJ")}}
-    commands = {"step": 0, "c": 0.19, "commands": {f"M{i}": 0.123456789 for i in range(19)}}
-    tx = {"step": 0, "length": 36, "hex": "ab" * 36}
-    rx = {"step": 0, "length": 33, "hex": "cd" * 33}
-    sensors = {"step": 0, "foot": [1.0] * 6, "ir": [0.1] * 6, "ultrasonic": [0.0, 0.0], "ldr": [0.7] * 3,
-               "inclinometer": [128.0, 127.0], "current_A": 1.5}
+def _loop_steps(steps: int) -> list[tuple]:
+    """What the loop records on ``steps`` steps: real controller outputs and a real decoded sensor reply."""
+    from amos.control import Controller
+    from amos.mboard.codec import SENSOR_REQUEST, encode_motors
+    from amos.mboard.sensors import decode_reply
+
+    reply = bytes.fromhex(json.loads((FIXTURES / "sensor_replies.json").read_text())["vectors"][0]["reply_hex"])
+    reading = decode_reply(reply)
+    controller = Controller(c=0.19)
+    out = []
+    for _ in range(steps):
+        o = controller.step()
+        out.append((o, encode_motors(o.commands) + SENSOR_REQUEST, reply, reading))
+    return out
+
+
+def _record_steps(rec: RunRecorder, steps: list[tuple], t0: int) -> None:
+    """The loop's recording calls (amos.runtime.loop.control_step) for each step, nothing else."""
+    for step, (o, tx, rx, reading) in enumerate(steps):
+        rec.at(step, t0 + step * 37_200_000)
+        if rec.recording:
+            rec.write("/control/neurons", NeuronsRecord.of(step, o))
+            rec.write("/control/commands", CommandsRecord.of(step, o))
+        rec.on_bytes("tx", tx)
+        rec.on_bytes("rx", rx)
+        rec.flush_bytes()
+        if rec.recording:
+            rec.write("/mboard/sensors", SensorsRecord.of(step, reading))
+
+
+def direct_cost(steps: int, repeats: int) -> dict:
+    """CPU of the process (caller and writer thread: records, encoding, MCAP, zstd) per step, capture on − off."""
+    loop = _loop_steps(steps)
+    cpu: dict[str, list[float]] = {"off": [], "on": []}
+    sizes = []
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "cost.mcap"
-        rec = Recorder(path, {"scenario": "bench"})
-        rec.register_all(TOPICS)
-        per_step = []
-        for step in range(steps):
-            t = step * 37_200_000
-            start = time.perf_counter()
-            for topic, msg in (("/control/neurons", neurons), ("/control/commands", commands),
-                               ("/mboard/tx", tx), ("/mboard/rx", rx), ("/mboard/sensors", sensors)):
-                rec.write(topic, msg, t)
-            per_step.append((time.perf_counter() - start) * 1e6)
-            time.sleep(0.0372 / 10)  # the loop idles between steps; the writer runs then
-        rec.close()
-        size = path.stat().st_size
-    return {"steps": steps, "median_us": statistics.median(per_step), "p99_us": float(np.percentile(per_step, 99)),
-            "bytes_per_step": size / steps, "chunks": rec.stats.chunks}
+        for i in range(repeats):
+            for mode in ("off", "on"):
+                rec = RunRecorder()
+                start = time.process_time()
+                if mode == "on":
+                    recorder = Recorder(Path(tmp) / f"cost{i}.mcap", {"scenario": "bench"})
+                    rec.attach(recorder)
+                _record_steps(rec, loop, 1_700_000_000_000_000_000)
+                if mode == "on":
+                    recorder.close()
+                    sizes.append((Path(tmp) / f"cost{i}.mcap").stat().st_size)
+                cpu[mode].append((time.process_time() - start) / steps * 1e6)
+    off, on = statistics.median(cpu["off"]), statistics.median(cpu["on"])
+    return {"steps": steps, "repeats": repeats, "cpu_us_per_step_off": off, "cpu_us_per_step_on": on,
+            "recording_cpu_us_per_step": on - off, "bytes_per_step": statistics.median(sizes) / steps, "all": cpu}
 
 
 def main() -> None:
@@ -87,9 +117,11 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per lockstep run")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--steps", type=int, default=3000, help="steps of the direct measurement")
+    parser.add_argument("--direct-only", action="store_true", help="only the direct measurement (part 2)")
     args = parser.parse_args()
-    print(json.dumps({"lockstep": lockstep_cost(args.seconds, args.repeats)}), flush=True)
-    print(json.dumps({"direct": direct_cost(args.steps)}), flush=True)
+    if not args.direct_only:
+        print(json.dumps({"lockstep": lockstep_cost(args.seconds, args.repeats)}), flush=True)
+    print(json.dumps({"direct": direct_cost(args.steps, args.repeats)}), flush=True)
 
 
 if __name__ == "__main__":

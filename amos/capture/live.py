@@ -143,8 +143,6 @@ class LiveView:
         """Queue ``message`` (a dict or a Record) for subscribers of ``topic``, if there are any."""
         if not self.wants(topic):
             return
-        if isinstance(message, Record):
-            message = message.to_message()
         try:
             self._queue.put_nowait((self._channels[topic], encode_message(message), int(log_time_ns)))
         except queue.Full:

@@ -18,6 +18,7 @@ line, and the next ``write``/``register``/``close`` raises
 
 from __future__ import annotations
 
+import base64
 import errno
 import json
 import logging
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
+import orjson
 from mcap.records import Channel, Schema
 from mcap.writer import CompressionType, Writer
 
@@ -50,6 +52,8 @@ _NEVER = 1 << 62
 COMPRESSION = CompressionType.ZSTD
 #: errno values that mean "no room for the capture".
 _FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+#: The writer thread takes what is queued this often (and at once on close).
+WRITER_PERIOD_S = 0.05
 _STOP = object()
 
 
@@ -71,9 +75,36 @@ def _to_json(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
 
 
-def encode_message(message: Mapping[str, Any]) -> bytes:
-    """The JSON bytes of a message; numpy arrays and scalars become lists and numbers."""
-    return json.dumps(message, separators=(",", ":"), default=_to_json).encode()
+def _orjson_default(value: Any) -> Any:
+    """What orjson does not write itself, as ``Record.to_message`` writes it (numpy, base64 bytes, mappings)."""
+    if isinstance(value, (bytes, bytearray, memoryview)):
+        return base64.b64encode(bytes(value)).decode("ascii")
+    if isinstance(value, Mapping):
+        return dict(value)
+    return _to_json(value)
+
+
+def encode_message(message: Mapping[str, Any] | Record) -> bytes:
+    """The JSON bytes of a message or a record (its ``to_message()``); numpy values become lists and numbers.
+
+    orjson (several times faster than ``json``, and a record is written without
+    building its dict first) writes the same values: its floats read back to
+    the same numbers (both print the shortest repr, at times with other
+    exponent digits: ``1e-5`` for ``1e-05``), text as UTF-8 rather than ``\\u``
+    escapes. What orjson cannot write as ``json`` does goes through ``json``:
+    a non-finite number (orjson writes null, ``json`` NaN, which the reader
+    reads back), so any message with a null; an integer beyond 64 bits, a key
+    that is not a string.
+    """
+    try:
+        data = orjson.dumps(message, default=_orjson_default)
+    except TypeError:  # orjson.JSONEncodeError: a big integer, a non-string key, a type it does not know
+        data = None
+    if data is None or b"null" in data:
+        if isinstance(message, Record):
+            message = message.to_message()
+        return json.dumps(message, separators=(",", ":"), default=_to_json).encode()
+    return data
 
 
 def _write_error(path: Path, exc: BaseException) -> CaptureWriteError:
@@ -116,6 +147,7 @@ class Recorder:
         self._topics: set[str] = set()
         self._lock = threading.Lock()
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._wake = threading.Event()  # set on close
         self._error: CaptureWriteError | None = None
         self._closed = False
         self._accepted = 0
@@ -153,8 +185,6 @@ class Recorder:
         self._check()
         if topic not in self._topics:
             raise CaptureError(f"topic {topic} is not registered; call register() first")
-        if isinstance(message, Record):
-            message = message.to_message()
         try:
             data = encode_message(message)
         except (TypeError, ValueError) as exc:
@@ -203,6 +233,7 @@ class Recorder:
             return
         self._closed = True
         self._queue.put(_STOP)
+        self._wake.set()
         self._thread.join()
         if self._error is not None:
             raise self._error
@@ -239,15 +270,15 @@ class Recorder:
         chunk_bytes = 0
         last_flush = time.monotonic()
         while True:
-            try:
-                item = self._queue.get(timeout=self._interval_s / 4)
-            except queue.Empty:
-                item = None
-            if item is _STOP:
-                self._chunks += chunk_start is not None
-                return
-            if item is not None:
-                self._max_queue = max(self._max_queue, self._queue.qsize() + 1)
+            # Wake on a timer, not per message: a writer blocked on the queue is woken by every
+            # put, which costs the loop's thread a system call and both threads a switch.
+            self._wake.wait(WRITER_PERIOD_S)
+            batch = self._drain()
+            self._max_queue = max(self._max_queue, len(batch))
+            for item in batch:
+                if item is _STOP:
+                    self._chunks += chunk_start is not None
+                    return
                 if item[0] == "topic":
                     channels[item[1]] = self._add_topic(*item[1:])
                     sequence[item[1]] = 0
@@ -259,13 +290,21 @@ class Recorder:
                 chunk_bytes += len(data)
                 if chunk_start is None:
                     chunk_start = log_time
-            if chunk_start is not None and (
-                (item is not None and item[3] - chunk_start >= self._interval_ns)
-                or chunk_bytes >= CHUNK_BYTES
-                or time.monotonic() - last_flush >= self._interval_s
-            ):
+                if log_time - chunk_start >= self._interval_ns or chunk_bytes >= CHUNK_BYTES:
+                    self._flush()
+                    chunk_start, chunk_bytes, last_flush = None, 0, time.monotonic()
+            if chunk_start is not None and time.monotonic() - last_flush >= self._interval_s:
                 self._flush()
                 chunk_start, chunk_bytes, last_flush = None, 0, time.monotonic()
+
+    def _drain(self) -> list[Any]:
+        """Everything queued now, oldest first."""
+        batch = []
+        try:
+            while True:
+                batch.append(self._queue.get_nowait())
+        except queue.Empty:
+            return batch
 
     def _add_topic(self, topic: str, schema_name: str, schema: bytes) -> int:
         schema_id = self._writer.register_schema(schema_name, "jsonschema", schema)

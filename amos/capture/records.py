@@ -73,7 +73,18 @@ STRING = {"type": "string"}
 INTEGER = {"type": "integer"}
 
 
+#: Values that are their own JSON (checked by exact type first: an ABC check per value is slow).
+_PLAIN = frozenset({str, int, float, bool, type(None)})
+
+
 def _json(value: Any) -> Any:
+    kind = type(value)
+    if kind in _PLAIN:
+        return value
+    if kind is dict:
+        return {str(k): _json(v) for k, v in value.items()}
+    if kind is np.ndarray:
+        return value.tolist()
     if isinstance(value, Record):
         return value.to_message()
     if isinstance(value, np.ndarray):
@@ -133,10 +144,11 @@ class Record:
     #: The JSON schema of the record's messages (do not modify).
     SCHEMA: ClassVar[dict[str, Any]]
     _KINDS: ClassVar[dict[str, Any]]
+    _NAMES: ClassVar[tuple[str, ...]]
 
     def to_message(self) -> dict[str, Any]:
         """The JSON object of this record (numpy values as lists and numbers, bytes as base64)."""
-        return {f.name: _json(getattr(self, f.name)) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        return {name: _json(getattr(self, name)) for name in self._NAMES}
 
     @classmethod
     def from_message(cls: type[R], message: Mapping[str, Any]) -> R:
@@ -180,6 +192,7 @@ def record(schema_name: str, description: str, *, required: bool = True,
         cls.SCHEMA_NAME = schema_name
         cls.SCHEMA = schema
         cls._KINDS = {name: _KIND_OF.get(str(kind)) for name, kind in hints.items()}
+        cls._NAMES = tuple(f.name for f in fields_)
         _KIND_OF[cls.__name__] = cls
         return cls
 
@@ -312,7 +325,7 @@ class NeuronsRecord(Record):
     @classmethod
     def of(cls, step: int, out: ControlOutput) -> NeuronsRecord:
         return cls(step, float(out.c), out.walk.name.lower(), out.cpg, out.pcpg, out.psn,
-                   dataclasses.asdict(out.premotor))
+                   {f.name: getattr(out.premotor, f.name) for f in dataclasses.fields(out.premotor)})
 
 
 @record("amos.MotorCommands", "The 19 motor commands in [-1, 1] sent this step")

@@ -158,9 +158,9 @@ def control_step(parts: RunParts, step: int) -> Stop | None:
     parts.controller.c = parts.selector.c
     out = parts.controller.step()
     rec = parts.rec
-    if rec.recording:  # no messages built for nobody
-        rec.write("/control/neurons", NeuronsRecord.of(step, out).to_message())
-        rec.write("/control/commands", CommandsRecord.of(step, out).to_message())
+    if rec.recording:  # no messages built for nobody; records are encoded as they are (amos.capture.encode_message)
+        rec.write("/control/neurons", NeuronsRecord.of(step, out))
+        rec.write("/control/commands", CommandsRecord.of(step, out))
     try:
         reading = parts.link.exchange(out.commands)
     except MBoardError as exc:
@@ -168,7 +168,7 @@ def control_step(parts: RunParts, step: int) -> Stop | None:
     parts.watchdog.ok()
     rec.flush_bytes()
     if rec.recording:
-        rec.write("/mboard/sensors", SensorsRecord.of(step, reading).to_message())
+        rec.write("/mboard/sensors", SensorsRecord.of(step, reading))
     return None
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 from amos.camera import CameraFrame
 from amos.capture import TOPICS, CaptureError, Recorder
+from amos.capture.records import Record
 from amos.capture.live import LiveView
 
 log = logging.getLogger(__name__)
@@ -59,7 +60,7 @@ class RunRecorder:
         """Messages from now on belong to ``step`` at log time ``t_ns``."""
         self.step, self.t_ns = step, t_ns
 
-    def write(self, topic: str, message: dict[str, Any], t_ns: int | None = None) -> None:
+    def write(self, topic: str, message: dict[str, Any] | Record, t_ns: int | None = None) -> None:
         t_ns = self.t_ns if t_ns is None else t_ns
         if self._active is not None:
             self._guard(self._active.write, topic, message, t_ns)
