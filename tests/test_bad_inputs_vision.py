@@ -1,19 +1,33 @@
 """Bad-input campaign for `amos vision`: broken images and model files through the real CLI.
 
-Every case runs ``python -m amos vision classify|evaluate|train`` as a subprocess
-and must end with exit code 0 (the input was usable after all) or 1 (the
-documented "error" code of ``amos``, an AmosError) and one line on stderr
-starting "amos: error:"; "Traceback" never appears. Each test prints its
-count of cases tried and cases that ended cleanly.
+Every case runs ``amos vision classify|evaluate|train`` and must end with exit
+code 0 (the input was usable after all) or 1 (the documented "error" code of
+``amos``, an AmosError) and one line on stderr starting "amos: error:";
+"Traceback" never appears. Each test prints its count of cases tried and
+cases that ended cleanly.
+
+The campaigns call the CLI's entry (``amos.cli.main``) in this process, with
+its stderr caught as a subprocess's would be (Python's and the native
+libraries' file descriptor 2, warnings, log records); every
+``CLI_EVERY``-th case, the folder and train cases and the memory check run
+``python -m amos`` as a subprocess, as a user does (each such interpreter
+imports scikit-learn: about 3 s of CPU).
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import io
+import logging
 import os
+import re
 import struct
 import subprocess
 import sys
+import tempfile
+import traceback
+import warnings
 import zipfile
 import zlib
 from concurrent.futures import ThreadPoolExecutor
@@ -25,12 +39,14 @@ import numpy as np
 import pytest
 import skimage.data
 
+from amos.cli import main as amos_main
 from amos.exit_codes import EXIT_ERROR
 from amos.vision.modelfile import read_model, write_model
 from amos.vision.training import train_classifier
 
-#: Each case is a fresh interpreter that imports scikit-learn (about 3 s of CPU).
 pytestmark = pytest.mark.timeout(1200)
+#: Of a campaign's cases, every CLI_EVERY-th runs as its own `python -m amos` (the rest in this process).
+CLI_EVERY = 20
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Peak memory allowed to `classify` of a 20000 x 20000 PNG: decoding it would take 1.2 GB.
@@ -73,6 +89,69 @@ def run_amos(argv) -> Outcome:
     return Outcome(process.returncode, stdout, stderr, usage.ru_maxrss * 1024)
 
 
+#: A fresh `python -m amos vision` process's warning filters (PYTHONWARNINGS=default, then what amos
+#: sets on import), as (action, message, category, module, lineno); pytest keeps its own while it collects.
+_FILTERS_CHILD = (
+    "import json, warnings, amos.cli, amos.vision, amos.vision.cli, amos.vision.images\n"
+    "print(json.dumps([(a, getattr(m, 'pattern', m), c.__module__ + '.' + c.__qualname__, getattr(mod, 'pattern', mod), n)"
+    " for a, m, c, mod, n in warnings.filters]))"
+)
+
+
+@pytest.fixture(scope="module")
+def cli_warning_filters() -> list[tuple]:
+    import builtins
+    import json
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONWARNINGS="default")
+    done = subprocess.run([sys.executable, "-c", _FILTERS_CHILD], capture_output=True, text=True, env=env,
+                          cwd=ROOT, check=True)
+    filters = []
+    for action, message, category, module, lineno in json.loads(done.stdout):
+        where, _, name = category.rpartition(".")
+        kind = getattr(builtins, name) if where == "builtins" else getattr(__import__(where, fromlist=[name]), name)
+        filters.append((action, message or "", kind, module or "", lineno))
+    return filters
+
+
+def run_amos_here(argv, filters: list[tuple]) -> Outcome:
+    """``amos ARGV`` through ``amos.cli.main`` in this process, stderr caught as a subprocess's would be:
+    file descriptor 2 (native libraries), ``sys.stderr``, warnings (under ``filters``, a fresh process's)
+    and log records (the CLI's WARNING level and format); an exception escaping ``main`` is its
+    traceback. No RSS (0)."""
+    out, err = io.StringIO(), io.StringIO()
+    handler = logging.StreamHandler(err)
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    handler.setLevel(logging.WARNING)
+    root = logging.getLogger()
+    with tempfile.TemporaryFile() as native, warnings.catch_warnings():
+        warnings.resetwarnings()
+        for action, message, category, module, lineno in reversed(filters):
+            warnings.filterwarnings(action, message, category, module, lineno)
+        warnings.showwarning = lambda m, c, f, n, file=None, line=None: err.write(warnings.formatwarning(m, c, f, n, line))
+        saved_fd, saved_level = os.dup(2), root.level
+        root.addHandler(handler)
+        root.setLevel(logging.WARNING)
+        os.dup2(native.fileno(), 2)
+        try:
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                try:
+                    code = amos_main(list(argv))
+                except SystemExit as exc:  # argparse
+                    code = exc.code if isinstance(exc.code, int) else 1
+                except BaseException:  # what the interpreter would print before dying
+                    err.write(traceback.format_exc())
+                    code = 1
+        finally:
+            os.dup2(saved_fd, 2)
+            os.close(saved_fd)
+            root.removeHandler(handler)
+            root.setLevel(saved_level)
+        native.seek(0)
+        native_text = native.read().decode(errors="replace")
+    return Outcome(code, out.getvalue(), native_text + err.getvalue(), 0)
+
+
 def _drain(fd: int) -> str:
     with os.fdopen(fd, "rb") as stream:
         return stream.read().decode(errors="replace")
@@ -95,10 +174,13 @@ def problem(case: Case, outcome: Outcome) -> str | None:
     return f"exit {outcome.code}, expected {case.expect}: {outcome.stderr[-300:]!r}"
 
 
-def campaign(cases: list[Case]) -> tuple[int, int, list[str]]:
-    """(tried, clean, failures) of ``cases``, run two at a time."""
-    with ThreadPoolExecutor(max(2, os.cpu_count() or 2)) as pool:
-        outcomes = list(pool.map(lambda c: run_amos(c.argv), cases))
+def campaign(cases: list[Case], filters: list[tuple]) -> tuple[int, int, list[str]]:
+    """(tried, clean, failures) of ``cases``: every CLI_EVERY-th as a subprocess (beside the others), the
+    rest in this process (under ``filters``: ``cli_warning_filters``)."""
+    with ThreadPoolExecutor(2) as pool:
+        children = {i: pool.submit(run_amos, c.argv) for i, c in enumerate(cases) if i % CLI_EVERY == 0}
+        here = {i: run_amos_here(c.argv, filters) for i, c in enumerate(cases) if i not in children}
+        outcomes = [children[i].result() if i in children else here[i] for i in range(len(cases))]
     failures = [f"{c.name}: {p}" for c, o in zip(cases, outcomes) if (p := problem(c, o))]
     return len(cases), len(cases) - len(failures), failures
 
@@ -197,7 +279,7 @@ def build_corpus(root: Path) -> Path:
 # -- images -----------------------------------------------------------------------------------
 
 
-def test_bad_images_through_classify(corpus, capsys):
+def test_bad_images_through_classify(corpus, capsys, cli_warning_filters):
     model = str(corpus / "model.npz")
     cases = [Case(name, ("vision", "classify", model, str(corpus / "images" / name)), expect, message)
              for name, (_, expect, message) in bad_images(np.zeros((96, 96, 3), np.uint8)).items()]
@@ -205,10 +287,25 @@ def test_bad_images_through_classify(corpus, capsys):
         Case("missing file", ("vision", "classify", model, str(corpus / "nowhere.png")), "error", "does not exist"),
         Case("a folder", ("vision", "classify", model, str(corpus / "images")), "error", "does not exist or is not a file"),
     ]
-    tried, clean, failures = campaign(cases)
+    tried, clean, failures = campaign(cases, cli_warning_filters)
     with capsys.disabled():
         print(f"\nbad images through classify: {tried} tried, {clean} clean")
     assert failures == []
+
+
+def test_in_process_runs_end_as_the_cli_does(corpus, cli_warning_filters):
+    """The in-process runner is faithful: exit code, stdout and stderr as `python -m amos` gives them."""
+    model = str(corpus / "model.npz")
+    argvs = [("vision", "classify", model, str(corpus / "images" / "truncated.png")),
+             ("vision", "classify", model, "--no-such-option"),  # argparse: exit 2, usage on stderr
+             ("vision", "classify", model, str(corpus / "images" / "jpeg-named.png"))]
+    with ThreadPoolExecutor(len(argvs)) as pool:
+        children = list(pool.map(run_amos, argvs))
+    timeless = functools.partial(re.sub, r"[0-9.]+ ms", "N ms")  # the classification's own time
+    for argv, child in zip(argvs, children):
+        here = run_amos_here(argv, cli_warning_filters)
+        assert (here.code, timeless(here.stdout), here.stderr) == (child.code, timeless(child.stdout), child.stderr)
+    assert [c.code for c in children] == [EXIT_ERROR, 2, 0]
 
 
 def test_a_20000_square_png_is_refused_without_decoding(corpus, tmp_path):
@@ -336,13 +433,13 @@ def bad_models(root: Path) -> list[tuple[str, Path, str, str]]:
     return out
 
 
-def test_bad_model_files_through_classify_and_evaluate(corpus, capsys):
+def test_bad_model_files_through_classify_and_evaluate(corpus, capsys, cli_warning_filters):
     image = str(corpus / "terrain" / "brick" / "0.png")
     models = bad_models(corpus)
     cases = [Case(name, ("vision", "classify", str(path), image), expect, message) for name, path, expect, message in models]
     cases += [Case(f"evaluate {name}", ("vision", "evaluate", str(path), str(corpus / "terrain")), expect, message)
               for name, path, expect, message in models[::8]]
-    tried, clean, failures = campaign(cases)
+    tried, clean, failures = campaign(cases, cli_warning_filters)
     with capsys.disabled():
         print(f"\nbad model files through classify/evaluate: {tried} tried, {clean} clean")
     assert failures == []
@@ -351,7 +448,7 @@ def test_bad_model_files_through_classify_and_evaluate(corpus, capsys):
 # -- train arguments --------------------------------------------------------------------------
 
 
-def test_bad_train_requests_are_one_line_errors(corpus, tmp_path, capsys):
+def test_bad_train_requests_are_one_line_errors(corpus, tmp_path, capsys, cli_warning_filters):
     data = str(corpus / "terrain")
     small = ("--train-per-class", "4", "--vocabulary-size", "8")
     cases = [
@@ -361,7 +458,7 @@ def test_bad_train_requests_are_one_line_errors(corpus, tmp_path, capsys):
         Case("more folds than images", ("vision", "train", data, "--all", "--folds", "40", "--out", str(tmp_path / "m.npz")), "error", "40 images per class"),
         Case("data is a file", ("vision", "train", str(corpus / "model.npz"), "--out", str(tmp_path / "m.npz")), "error", "not a directory"),
     ]
-    tried, clean, failures = campaign(cases)
+    tried, clean, failures = campaign(cases, cli_warning_filters)
     with capsys.disabled():
         print(f"\nbad train requests: {tried} tried, {clean} clean")
     assert failures == []
