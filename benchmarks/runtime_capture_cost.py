@@ -6,15 +6,19 @@
    records built from real controller outputs and a decoded sensor reply,
    encoded, written to MCAP with zstd): the process's CPU time per step
    (caller and writer thread) with a capture minus without, and the file bytes
-   per step. ``--direct-only`` skips part 1.
+   per step. ``--direct-only`` skips part 1; with ``--tree DIR`` (repeatable)
+   each repeat measures every tree's recorder in turn, in a child process with
+   that tree's code.
 
     .venv/bin/python benchmarks/runtime_capture_cost.py --seconds 60 --repeats 3
+    .venv/bin/python benchmarks/runtime_capture_cost.py --direct-only --tree /tmp/main --tree .
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -118,10 +122,28 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--steps", type=int, default=3000, help="steps of the direct measurement")
     parser.add_argument("--direct-only", action="store_true", help="only the direct measurement (part 2)")
+    parser.add_argument("--tree", type=Path, action="append", default=[],
+                        help="a source tree whose recorder the direct part measures, repeat by repeat (repeatable)")
+    parser.add_argument("--one", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.one:  # a child of --tree: one repeat with the tree's code
+        print(json.dumps(direct_cost(args.steps, 1)))
+        return
     if not args.direct_only:
         print(json.dumps({"lockstep": lockstep_cost(args.seconds, args.repeats)}), flush=True)
-    print(json.dumps({"direct": direct_cost(args.steps, args.repeats)}), flush=True)
+    if not args.tree:
+        print(json.dumps({"direct": direct_cost(args.steps, args.repeats)}), flush=True)
+        return
+    runs: dict[Path, list[float]] = {tree: [] for tree in args.tree}
+    for _ in range(args.repeats):
+        for tree in args.tree:
+            done = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--one", "--steps", str(args.steps)],
+                                  capture_output=True, text=True, check=True, cwd=tree,
+                                  env=dict(os.environ, PYTHONPATH=str(tree)))
+            runs[tree].append(json.loads(done.stdout)["recording_cpu_us_per_step"])
+    for tree, values in runs.items():
+        print(json.dumps({"tree": str(tree), "recording_cpu_us_per_step": statistics.median(values), "runs": values,
+                          "load": os.getloadavg()[0]}), flush=True)
 
 
 if __name__ == "__main__":
