@@ -78,6 +78,9 @@ def test_minimal_scenario_has_defaults() -> None:
         (_with(expect={"loop_jitter_p99_ms": 5.0}), "expect.loop_period_ms"),
         (_with(camera={"image_range": "0.9:0.1"}), "camera.image_range"),
         (_with(frame_every=0), "frame_every"),
+        (_with(classifier_latency_steps=-1), "classifier_latency_steps"),
+        (_with(classifier_latency_steps=10**9), "classifier_latency_steps"),
+        (_with(classifier_latency_steps=1.5), "classifier_latency_steps"),
         (_with(surprise=True), "surprise"),
     ],
 )
@@ -104,3 +107,12 @@ def test_gait_table_path_is_relative_to_the_scenario(tmp_path: Path) -> None:
     f.write_text('duration_s = 1\ngaits = "missing.toml"\n[[segment]]\nterrain = "floor"\nlength_m = 1\n')
     with pytest.raises(ScenarioError, match="gaits"):
         load_scenario(f)
+
+
+def test_the_classifier_latency_defaults_to_one_step_and_reaches_the_stack(tmp_path: Path) -> None:
+    from hil.runner import stack_args
+
+    assert parse_scenario(MINIMAL).classifier_latency_steps == 1
+    slow = load_scenario(SCENARIOS / "slow-classifier.toml")
+    args = stack_args(slow, tmp_path / "stack.mcap", "lockstep")
+    assert args[args.index("--classifier-latency-steps") + 1] == "30"

@@ -182,13 +182,16 @@ def test_disk_filling_up_mid_run_keeps_what_was_written_readable(emulator, tmp_p
         ({"hysteresis_frames": 0}, "--hysteresis"),
         ({"max_link_failures": 10**9}, "--max-link-failures"),
         ({"frame_every": 10**9}, "--frame-every"),
+        ({"classifier_latency_steps": -1}, "--classifier-latency-steps"),
+        ({"classifier_latency_steps": 10**9}, "--classifier-latency-steps"),
         ({"port": ""}, "--port"),
     ],
 )
 def test_absurd_run_settings_are_refused_with_the_flag_named(change, flag):
     with pytest.raises(RunError, match=flag):
         RunConfig(**({"port": "loop://"} | change))
-    RunConfig(port="loop://", link_timeout_s=10.0, duration_s=86400.0, frame_every=1000)  # the limits' good side
+    RunConfig(port="loop://", link_timeout_s=10.0, duration_s=86400.0, frame_every=1000,
+              classifier_latency_steps=0)  # the limits' good side
 
 
 def test_cli_refuses_a_link_timeout_that_would_overflow(tmp_path):
