@@ -267,3 +267,19 @@ def test_camera_without_a_model_records_frames_and_keeps_the_default_gait(traine
     assert summary.camera_frames == 3 and summary.classifications == 0 and summary.c == 0.19
     topics = read_capture(capture).topics
     assert topics["/camera/image"] == 3 and topics["/vision/classification"] == 0
+
+
+def test_the_camera_ending_while_results_are_in_flight_keeps_their_steps(trained, pty_board, tmp_path):
+    model, sure = trained
+    folder = _folder(tmp_path, sure["gravel"][:3])  # frames at steps 0, 2, 4; the camera ends at step 6
+    summary = run_stack(
+        RunConfig(port=pty_board.path, camera=str(folder), clock="lockstep", frame_every=2,
+                  classifier_latency_steps=5, duration_s=0.6, hysteresis_frames=2, classifier_timeout_s=3.0,
+                  record=tmp_path / "run.mcap"),
+        classifier=model,
+    )
+    assert summary.exit_code == EXIT_OK and summary.steps == 16
+    assert summary.classifications == 3 and summary.vision_problem is None, summary.vision_problem
+    steps = [m.message["step"] for m in read_capture(tmp_path / "run.mcap").topic("/vision/classification")]
+    assert steps == [5, 7, 9]  # each frame's class 5 steps after it, though the camera ended in between
+    assert [w for w in summary.warnings if "camera ended" in w] and not [w for w in summary.warnings if "silent" in w]

@@ -138,19 +138,24 @@ class VisionWorker:
         return None
 
     def wait_taken(self, step: int, timeout_s: float, stop: threading.Event | None = None) -> bool:
-        """Wait until the frame requested at ``step`` is read (or failed to be); False after ``timeout_s``
-        (or once ``stop`` is set). Signals of earlier requests, given up on, are passed over."""
+        """Wait until the frame requested at ``step`` is read (or failed to be); False after ``timeout_s``,
+        once ``stop`` is set or once the thread has ended. Signals of requests given up on are passed over."""
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
             try:
                 taken = self._taken.get(timeout=min(left, 0.1))
             except queue.Empty:
-                if stop is not None and stop.is_set():
+                if (stop is not None and stop.is_set()) or not self.running:
                     return False
                 continue
             if taken == step:
                 return True
         return False
+
+    @property
+    def running(self) -> bool:
+        """False once the thread has ended (the camera ended, or ``stop``): no request is answered then."""
+        return self._thread.is_alive()
 
     def stop(self, join_timeout_s: float = 2.0) -> bool:
         """Stop the thread; False if it is stuck (in the classifier) past the timeout."""

@@ -85,12 +85,14 @@ class VisionFeed:
 
     def _lockstep(self, step: int, stop: threading.Event) -> None:
         tally, worker = self.tally, self.worker
-        if step % self.frame_every == 0 and not (tally.pending or tally.camera_ended):
+        if step % self.frame_every == 0 and not (tally.pending or tally.camera_ended) and worker.running:
             worker.request(step, self.rec.t_ns)
             self._inflight.append(step)
             if not worker.wait_taken(step, self.timeout_s, stop):
-                self._give_up()
-                return
+                if worker.running or stop.is_set():
+                    self._give_up()
+                    return
+                self._inflight.pop()  # the camera ended before this frame: the earlier results still come
         while self._inflight and self._inflight[0] + self.latency_steps <= step:
             due = self._inflight[0]
             while due not in self._held:
