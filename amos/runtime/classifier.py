@@ -104,12 +104,12 @@ class VisionWorker:
         self._thread = threading.Thread(target=self._run, name="vision-worker", daemon=True)
         #: What the worker waits for now: "camera", "classifier" or None (between frames).
         self.stage: str | None = None
+        #: Frames read so far (a lockstep run may end before the last ones' results are due).
+        self.frames_read = 0
 
     @property
     def camera_description(self) -> str:
         return self._camera.description
-        #: Frames read so far (a lockstep run may end before the last ones' results are due).
-        self.frames_read = 0
 
     def start(self) -> None:
         self._thread.start()
