@@ -16,6 +16,7 @@ from amos.capture import (
     RECORDS,
     TOPICS,
     BytesRecord,
+    CaptureLogHandler,
     ClassificationRecord,
     CommandsRecord,
     DecisionRecord,
@@ -98,7 +99,7 @@ def test_log_handler_puts_log_records_into_the_capture(tmp_path):
     logger.setLevel(logging.DEBUG)
     t0 = time.time_ns()
     with Recorder(path, {}) as rec:
-        handler = rec.log_handler(name="stack")
+        handler = CaptureLogHandler(rec, time.time_ns, name="stack")
         logger.addHandler(handler)
         try:
             logger.debug("not recorded: below the handler's level")

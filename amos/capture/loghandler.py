@@ -4,19 +4,24 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import TYPE_CHECKING, Callable
+from typing import Any, Callable, Mapping, Protocol
 
 from amos.capture.errors import CaptureError
-from amos.capture.records import LOG_TOPIC, LogEntry, TopicSpec
-
-if TYPE_CHECKING:
-    from amos.capture.recorder import Recorder
+from amos.capture.records import LOG_TOPIC, LogEntry, Record, TopicSpec
 
 _LOG = TopicSpec.of(LogEntry)
 
 
+class TopicSink(Protocol):
+    """Where recorded topics go: the MCAP recorder and the live view are both sinks."""
+
+    def ensure(self, topic: str, spec: TopicSpec) -> None: ...
+
+    def write(self, topic: str, message: Mapping[str, Any] | Record, log_time_ns: int) -> None: ...
+
+
 class CaptureLogHandler(logging.Handler):
-    """Writes every record it handles to ``recorder`` on /log at ``log_time_ns()``.
+    """Writes every record it handles to a sink (a Recorder, a LiveView) on /log at ``log_time_ns()``.
 
     ``name`` prefixes the logger name (e.g. "amos" → "amos:amos.runtime.loop"),
     so lines of several processes merged into one capture say where they
@@ -25,14 +30,14 @@ class CaptureLogHandler(logging.Handler):
     the handler goes quiet.
     """
 
-    def __init__(self, recorder: Recorder, log_time_ns: Callable[[], int], *, level: int = logging.INFO,
+    def __init__(self, sink: TopicSink, log_time_ns: Callable[[], int], *, level: int = logging.INFO,
                  name: str = "amos") -> None:
         super().__init__(level)
-        self.recorder = recorder
+        self.sink = sink
         self.log_time_ns = log_time_ns
         self.source = name
         self._local = threading.local()
-        recorder.ensure(LOG_TOPIC, _LOG)
+        sink.ensure(LOG_TOPIC, _LOG)
 
     def emit(self, record: logging.LogRecord) -> None:
         if record.name.startswith("amos.capture") or getattr(self._local, "busy", False):
@@ -40,7 +45,7 @@ class CaptureLogHandler(logging.Handler):
         self._local.busy = True
         try:
             t_ns = self.log_time_ns()
-            self.recorder.write(LOG_TOPIC, LogEntry.of(record, t_ns, f"{self.source}:{record.name}"), t_ns)
+            self.sink.write(LOG_TOPIC, LogEntry.of(record, t_ns, f"{self.source}:{record.name}"), t_ns)
         except CaptureError:
             pass  # the recorder reports its own failure to the run
         except Exception:  # a record whose message cannot be formatted

@@ -28,7 +28,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 import orjson
@@ -212,13 +212,6 @@ class Recorder:
         """Write a JPEG as ``foxglove.CompressedImage``, registering the topic on first use."""
         self.ensure(topic, COMPRESSED_IMAGE)
         self.write(topic, ImageRecord(Time.of_ns(log_time_ns), frame_id, jpeg, "jpeg"), log_time_ns)
-
-    def log_handler(self, log_time_ns: Callable[[], int] = time.time_ns, level: int = logging.INFO,
-                    name: str = "amos") -> logging.Handler:
-        """A logging.Handler that writes each record to /log (foxglove.Log); see CaptureLogHandler."""
-        from amos.capture.loghandler import CaptureLogHandler
-
-        return CaptureLogHandler(self, log_time_ns, level=level, name=name)
 
     @property
     def stats(self) -> RecorderStats:

@@ -436,7 +436,7 @@ RECORDS: MappingProxyType[str, type[Record]] = MappingProxyType({
 TOPICS: MappingProxyType[str, TopicSpec] = MappingProxyType(
     {topic: TopicSpec.of(rec) for topic, rec in RECORDS.items()}
 )
-#: The log topic (foxglove.Log); registered by ``Recorder.log_handler``.
+#: The log topic (foxglove.Log); registered by ``amos.capture.CaptureLogHandler``.
 LOG_TOPIC = "/log"
 #: foxglove.CompressedImage, as TopicSpec.
 COMPRESSED_IMAGE = TopicSpec.of(ImageRecord)

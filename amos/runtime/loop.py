@@ -367,7 +367,7 @@ def _open(stack: contextlib.ExitStack, config: RunConfig, selector: GaitSelector
         stack.callback(_close_capture, recorder, rec)
     if recorder is not None:
         rec.attach(recorder)
-        _log_into(stack, recorder.log_handler(lambda: clock.log_time_ns(rec.step)))
+        _log_into(stack, CaptureLogHandler(recorder, lambda: clock.log_time_ns(rec.step)))
     if config.live is not None:
         live = stack.enter_context(LiveView(parse_live_address(config.live)))
         rec.attach_live(live)
