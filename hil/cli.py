@@ -17,7 +17,8 @@ from emulator.errors import EmulatorError
 PROGRAM = Program(
     prog="amos-hil",
     description=__doc__.splitlines()[0],
-    command_modules=("hil.runner", "hil.calibrate", "hil.compare", "hil.bounds", "hil.triage", "hil.replay", "hil.harvest"),
+    command_modules=("hil.runner", "hil.calibrate", "hil.compare", "hil.bounds", "hil.triage", "hil.replay", "hil.harvest",
+                     "hil.campaign.cli"),
     errors=(AmosError, EmulatorError),
     exit_codes=HIL_EXIT_CODES,
 )

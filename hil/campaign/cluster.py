@@ -1,0 +1,46 @@
+"""Where the runs go: an embedded Dask LocalCluster, or a scheduler the lab already runs."""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from hil.campaign.errors import CampaignError
+
+log = logging.getLogger(__name__)
+
+#: Seconds to wait for a --scheduler to answer.
+CONNECT_TIMEOUT_S = 30
+
+
+def default_workers() -> int:
+    """The machine's cores (the embedded cluster's size without --workers)."""
+    return os.cpu_count() or 1
+
+
+@contextmanager
+def open_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[object]:
+    """A ``distributed.Client``: to ``scheduler`` (tcp://HOST:PORT), else to a new LocalCluster of
+    ``workers`` processes with one thread each (one run per process at a time)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+        try:
+            if not client.scheduler_info().get("workers"):
+                log.warning("the scheduler at %s has no workers yet: runs wait for one", scheduler)
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers or default_workers()
+    if n < 1:
+        raise CampaignError(f"--workers must be at least 1, got {n}")
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        yield client

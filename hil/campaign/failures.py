@@ -1,0 +1,75 @@
+"""A failing run shrunk on the cluster, written as a runnable DIR/failures/<id>.toml.
+
+Candidates (hil.campaign.shrink.candidates) are walked in order, as many at
+once as the cluster has threads; the first that still fails the same check
+becomes the course to shrink further, until none does or the run budget is
+spent. Candidate runs go to DIR/shrink.jsonl, so a resumed campaign does not
+walk them again.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from hil.campaign.execute import Executor, Plan, Run, row_of
+from hil.campaign.generate import Course
+from hil.campaign.shrink import candidates, failed_signatures
+from hil.campaign.store import ResultStore
+
+log = logging.getLogger(__name__)
+
+FAILURES_DIR = "failures"
+SHRINK_FILE = "shrink.jsonl"
+
+
+def _first_failure(result: dict[str, Any]) -> str:
+    failures = result.get("failures") or [result.get("error", "?")]
+    return str(failures[0])
+
+
+def shrink_run(executor: Executor, store: ResultStore, run: Run, result: dict[str, Any], budget: int,
+               width: int) -> tuple[Run, dict[str, Any], int]:
+    """The smallest run found that fails run's first failed check: (run, its result, runs walked)."""
+    target = failed_signatures(result)[0]
+    walked = 0
+    while walked < budget:
+        found = None
+        pending = list(candidates(run.course))
+        while pending and walked < budget and found is None:
+            batch = [replace(run, course=c) for c in pending[:min(width, budget - walked)]]
+            pending = pending[len(batch):]
+            todo = [r for r in batch if r.run_id not in store.done]
+            for r, out in executor.collect(todo):
+                store.add(row_of(r, out, executor.attempts(r.run_id)))
+            walked += len(todo)
+            for r in batch:
+                res = store.done[r.run_id]["result"]
+                if target in failed_signatures(res):
+                    found = (r, res)
+                    break
+        if found is None:
+            break
+        run, result = found
+    return run, result, walked
+
+
+def write_failure(folder: Path, plan: Plan, original: Course, run: Run, result: dict[str, Any],
+                  walked: int, model_note: str) -> Path:
+    """DIR/failures/<id>.toml (and the gait table it names, beside it)."""
+    out = folder / FAILURES_DIR
+    out.mkdir(parents=True, exist_ok=True)
+    fid = f"{original.id}-s{run.seed}{run.config.suffix()}"
+    gaits_name = f"gaits-{run.config.name}.toml"
+    if run.config.gaits is not None:
+        (out / gaits_name).write_text(run.config.gaits_text(), encoding="utf-8")
+    header = (f"# Failure {fid} (stack {run.config.name}): {_first_failure(result)}\n"
+              f"# Shrunk from {original.describe()} ({len(original.segments)} segment(s)) to "
+              f"{len(run.course.segments)} segment(s) in {walked} run(s); the same emulator seed {run.seed}.\n"
+              f"# Reproduce: amos-hil run {out / (fid + '.toml')}{model_note}\n")
+    path = out / f"{fid}.toml"
+    path.write_text(plan.scenario_text(replace(run, course=replace(run.course, id=fid)), gaits_name, header),
+                    encoding="utf-8")
+    return path
