@@ -16,7 +16,7 @@ from hil.campaign.course_file import course_scenario
 from hil.campaign.errors import CampaignError
 from hil.campaign.generate import Course, Fault, generate, generate_course
 from hil.campaign.oracle import Settings, expectations
-from hil.campaign.shrink import SIMPLER, candidates, failed_signatures, signature
+from hil.campaign.shrink import SIMPLER, candidates, failed_signatures, signature, target
 from hil.campaign.spec import load_spec, parse_spec
 from hil.campaign.store import ResultStore, pin_identity
 from hil.campaign.tasks import verdict_of
@@ -162,10 +162,11 @@ def test_a_checks_signature_leaves_the_segment_index_out(name: str, sig: tuple[s
 
 
 def test_failed_signatures_keep_the_checks_order() -> None:
-    result = {"checks": [{"name": "exit", "passed": True}, {"name": "segment 1 sand gait", "passed": False},
-                         {"name": "switches", "passed": False}, {"name": "segment 0 floor gait", "passed": None}]}
-    assert failed_signatures(result) == [("gait", "sand"), ("switches", "")]
+    result = {"checks": [{"name": "exit", "passed": True}, {"name": "switches", "passed": False},
+                         {"name": "segment 1 sand gait", "passed": False}, {"name": "segment 0 floor gait", "passed": None}]}
+    assert failed_signatures(result) == [("switches", ""), ("gait", "sand")]
     assert failed_signatures({"error": "x"}) == [("error", "")]
+    assert target(result) == ("gait", "sand")  # the most specific, whatever the order
 
 
 def _size(c: Course) -> tuple[int, int, float]:

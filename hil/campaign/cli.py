@@ -32,7 +32,7 @@ from hil.campaign.errors import CampaignError
 from hil.campaign.execute import Config, Executor, Plan, Run, check_configs, keep_capture, row_of, runs_of
 from hil.campaign.failures import SHRINK_FILE, shrink_run, write_failure
 from hil.campaign.generate import generate
-from hil.campaign.shrink import failed_signatures
+from hil.campaign.shrink import target
 from hil.campaign.oracle import Settings
 from hil.campaign.spec import CampaignSpec, load_spec
 from hil.campaign.store import RESULTS_FILE, ResultStore, pin_identity
@@ -102,20 +102,26 @@ def _walk(executor: Executor, store: ResultStore, runs: list[Run], out: Path) ->
 
 
 def _shrink_all(executor: Executor, plan: Plan, rows: list[dict[str, Any]], runs: dict[str, Run], out: Path,
-                budget: int, width: int) -> list[dict[str, Any]]:
+                budget: int, width: int, shrunk: list[dict[str, Any]]) -> None:
+    """Shrink the first failing run of each (stack, failed check) into ``shrunk``; later runs failing
+    the same check are listed with it (``also``), not shrunk again."""
     store = ResultStore(out / SHRINK_FILE)
-    shrunk = []
+    seen: dict[tuple[str, tuple[str, str]], dict[str, Any]] = {}
     for row in rows:
         if row["verdict"] not in ("failed", "error") or budget <= 0:
+            continue
+        key = (row["config"], target(row["result"]))
+        if key in seen:
+            seen[key]["also"].append(row["run_id"])
             continue
         run = runs[row["run_id"]]
         small, result, walked = shrink_run(executor, store, run, row["result"], budget, width)
         note = f" --model {plan.models[run.config.name]}" if run.config.model is not None else ""
         path = write_failure(out, plan, run.course, small, result, walked, note)
-        shrunk.append({"id": path.stem, "check": " ".join(failed_signatures(row["result"])[0]).strip(),
-                       "segments": len(small.course.segments), "course": small.course.describe(),
-                       "runs": walked, "file": str(path), "detail": (result.get("failures") or ["?"])[0]})
-    return shrunk
+        seen[key] = {"id": path.stem, "check": " ".join(key[1]).strip(), "segments": len(small.course.segments),
+                     "course": small.course.describe(), "runs": walked, "file": str(path),
+                     "detail": (result.get("failures") or ["?"])[0], "also": []}
+        shrunk.append(seen[key])
 
 
 def run_campaign(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
@@ -141,7 +147,7 @@ def run_campaign(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
             _walk(executor, store, runs, out)
             rows = [store.done[r.run_id] for r in runs]
             width = max(sum(client.nthreads().values()), 1)
-            shrunk = _shrink_all(executor, plan, rows, {r.run_id: r for r in runs}, out, args.shrink_runs, width)
+            _shrink_all(executor, plan, rows, {r.run_id: r for r in runs}, out, args.shrink_runs, width, shrunk)
         except KeyboardInterrupt:
             interrupted = True
     rows = [store.done[r.run_id] for r in runs if r.run_id in store.done]

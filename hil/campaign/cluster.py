@@ -41,6 +41,31 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     n = workers or default_workers()
     if n < 1:
         raise CampaignError(f"--workers must be at least 1, got {n}")
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.WARNING) as cluster, \
             Client(cluster) as client:
         yield client
+
+
+def _interrupt_children() -> int:
+    """On a worker: SIGINT to its child processes (a run's stack stops and stands, its emulator stops)."""
+    import signal
+
+    import psutil
+
+    children = psutil.Process().children(recursive=False)
+    for child in children:
+        try:
+            child.send_signal(signal.SIGINT)
+        except psutil.Error:
+            pass
+    return len(children)
+
+
+def interrupt_runs(client: object) -> None:
+    """Stop the runs in progress on every worker as Ctrl-C stops one `amos-hil run` (their results are
+    not kept: the campaign walks them again when it continues)."""
+    try:
+        client.run(_interrupt_children, wait=True)
+    except Exception as exc:  # noqa: BLE001 - a worker that has gone: nothing of it to stop
+        log.warning("could not stop the runs in progress on every worker: %s", exc)

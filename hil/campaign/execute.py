@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
+from hil.campaign.cluster import interrupt_runs
 from hil.campaign.course_file import GAITS_FILE, course_scenario
 from hil.campaign.errors import CampaignError
 from hil.campaign.generate import Course
@@ -136,6 +137,7 @@ class Executor:
                 yield run, out
         except KeyboardInterrupt:
             self.client.cancel([f for f in futures if not f.done()])
+            interrupt_runs(self.client)
             raise
 
     def gather(self, runs: Sequence[Run]) -> list[dict[str, Any]]:

@@ -16,7 +16,7 @@ from typing import Any
 
 from hil.campaign.execute import Executor, Plan, Run, row_of
 from hil.campaign.generate import Course
-from hil.campaign.shrink import candidates, failed_signatures
+from hil.campaign.shrink import candidates, failed_signatures, target as target_of
 from hil.campaign.store import ResultStore
 
 log = logging.getLogger(__name__)
@@ -33,7 +33,7 @@ def _first_failure(result: dict[str, Any]) -> str:
 def shrink_run(executor: Executor, store: ResultStore, run: Run, result: dict[str, Any], budget: int,
                width: int) -> tuple[Run, dict[str, Any], int]:
     """The smallest run found that fails run's first failed check: (run, its result, runs walked)."""
-    target = failed_signatures(result)[0]
+    target = target_of(result)
     walked = 0
     while walked < budget:
         found = None
@@ -70,6 +70,7 @@ def write_failure(folder: Path, plan: Plan, original: Course, run: Run, result: 
               f"{len(run.course.segments)} segment(s) in {walked} run(s); the same emulator seed {run.seed}.\n"
               f"# Reproduce: amos-hil run {out / (fid + '.toml')}{model_note}\n")
     path = out / f"{fid}.toml"
-    path.write_text(plan.scenario_text(replace(run, course=replace(run.course, id=fid)), gaits_name, header),
+    named = replace(run.course, id=f"{original.id}{run.config.suffix()}")
+    path.write_text(plan.scenario_text(replace(run, course=named), gaits_name, header),
                     encoding="utf-8")
     return path

@@ -65,7 +65,7 @@ def format_summary(doc: dict[str, Any]) -> str:
         lines += [f"  {p:<20} {v['passed']}/{v['runs']} passed" for p, v in worst]
     for f in doc["failures"]:
         lines.append(f"failure {f['id']}: {f['check']} — shrunk to {f['segments']} segment(s) in {f['runs']} "
-                     f"run(s): {f['file']}")
+                     f"run(s): {f['file']}" + (f" (also failed so: {len(f['also'])} run(s))" if f.get("also") else ""))
     ab = doc.get("ab")
     if ab is not None:
         lines.append(f"A/B: {ab['pass_to_fail']} pass→fail, {ab['fail_to_pass']} fail→pass; "
@@ -158,8 +158,10 @@ def write_markdown(doc: dict[str, Any], rows: Sequence[dict[str, Any]], folder: 
     """DIR/report.md: the summary, the shrunk failures, the A/B and the plots."""
     parts = [f"# Campaign {title}", "", "```", format_summary(doc), "```", ""]
     if doc["failures"]:
-        parts += ["## Failures, shrunk", "", "| id | check | segments | runs | file |", "|---|---|---|---|---|"]
-        parts += [f"| {f['id']} | {f['check']} | {f['segments']} | {f['runs']} | `{f['file']}` |" for f in doc["failures"]]
+        parts += ["## Failures, shrunk", "", "| id | check | shrunk course | runs | first failure | also |",
+                  "|---|---|---|---|---|---|"]
+        parts += [f"| `{f['id']}` | {f['check']} | {f['course']} | {f['runs']} | {f['detail']} | "
+                  f"{', '.join(f.get('also', ())) or '-'} |" for f in doc["failures"]]
         parts.append("")
     for plot_title, name in _plots(rows, doc.get("ab"), folder):
         parts += [f"## {plot_title}", "", f"![{plot_title}]({name})", ""]

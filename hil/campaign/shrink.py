@@ -1,7 +1,7 @@
 """Shrinking: the steps from a failing course to smaller ones, and what "fails the same check" means.
 
-A failing run's target is its first failed check's signature: the check's
-kind and where (``("gait", "gravel")`` for "segment 1 gravel gait", the segment
+A failing run's target is the signature of its most specific failed check
+(TARGET_ORDER: a segment's gait first, the exit last): the check's kind and where (``("gait", "gravel")`` for "segment 1 gravel gait", the segment
 index left out, since removing a segment before it renumbers it). A candidate
 still fails when one of its failed checks has that signature. Candidates, in
 the order tried (the first that still fails wins, then its own candidates):
@@ -20,6 +20,8 @@ from hil.campaign.generate import LENGTH_STEP_M, Course
 
 #: Terrains from simplest to hardest: stiff ground first (the start gait), then vegetated, rough, loose.
 SIMPLER = ("floor", "asphalt", "pavement", "brick", "grass", "gravel", "sand")
+#: Which failed check a shrink keeps, most specific first (the rest after these, in the checks' order).
+TARGET_ORDER = ("gait", "transition", "energy", "reached", "switches", "stuck legs", "link failures", "exit")
 _SEGMENT_CHECK = re.compile(r"^segment \d+ (\w+)(?: (gait|energy))?$")
 _TRANSITION = re.compile(r"^transition (\S+) at ")
 
@@ -40,6 +42,13 @@ def failed_signatures(result: dict[str, Any]) -> list[tuple[str, str]]:
     if "error" in result:
         return [("error", "")]
     return [signature(c["name"]) for c in result.get("checks", ()) if c.get("passed") is False]
+
+
+def target(result: dict[str, Any]) -> tuple[str, str]:
+    """The failed check a shrink of this run keeps failing (see TARGET_ORDER)."""
+    sigs = failed_signatures(result)
+    rank = {kind: i for i, kind in enumerate(TARGET_ORDER)}
+    return min(sigs, key=lambda s: rank.get(s[0], len(rank)))
 
 
 def _merged(segments: list[tuple[str, float]]) -> tuple[tuple[str, float], ...]:
