@@ -1,0 +1,89 @@
+"""Campaign measurements (benchmarks/RESULTS-campaign.md).
+
+    # throughput at 1 and 2 workers, and Dask against `amos-hil run --jobs N` on the same course files
+    .venv/bin/python benchmarks/campaign.py throughput fixtures/campaigns/ci.toml --workers 1 2 --out /tmp/tp
+    # a planted defect: runs until found, size of the shrunk course
+    .venv/bin/python benchmarks/campaign.py defect fixtures/campaigns/defect.toml \\
+        --gaits fixtures/campaigns/gaits-vegetated-wave.toml --out /tmp/defect
+    # the big campaign itself is the command: amos-hil campaign SPEC --out DIR (resumable)
+
+Every number is wall time of the whole command on this machine, as it was loaded at the time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HIL = [sys.executable, "-m", "hil"]
+
+
+def _timed(cmd: list[str]) -> tuple[float, int, str]:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    return time.perf_counter() - t0, proc.returncode, proc.stdout
+
+
+def throughput(args: argparse.Namespace) -> dict:
+    rows = []
+    courses: list[str] = []
+    for n in args.workers:
+        out = args.out / f"workers-{n}"
+        shutil.rmtree(out, ignore_errors=True)
+        wall, code, _ = _timed([*HIL, "campaign", str(args.spec), "--out", str(out), "--workers", str(n),
+                                "--shrink-runs", "0"])
+        runs = len((out / "results.jsonl").read_text().splitlines())
+        rows.append({"how": f"amos-hil campaign --workers {n}", "runs": runs, "wall_s": round(wall, 1),
+                     "runs_per_hour": round(3600 * runs / wall), "exit": code})
+        courses = sorted(str(p) for p in (out / "courses" / "A").glob("*.toml"))
+    for n in args.workers:
+        runs_dir = args.out / f"jobs-{n}"
+        shutil.rmtree(runs_dir, ignore_errors=True)
+        wall, code, _ = _timed([*HIL, "run", *courses, "--jobs", str(n), "--runs", str(runs_dir)])
+        rows.append({"how": f"amos-hil run --jobs {n}", "runs": len(courses), "wall_s": round(wall, 1),
+                     "runs_per_hour": round(3600 * len(courses) / wall), "exit": code})
+    by = {r["how"]: r for r in rows}
+    for n in args.workers:
+        d, j = by[f"amos-hil campaign --workers {n}"], by[f"amos-hil run --jobs {n}"]
+        rows.append({"how": f"Dask overhead per run at {n}", "s_per_run": round((d["wall_s"] - j["wall_s"]) / j["runs"], 2)})
+    return {"spec": str(args.spec), "load_before": os.getloadavg(), "rows": rows}
+
+
+def defect(args: argparse.Namespace) -> dict:
+    out = args.out
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = [*HIL, "campaign", str(args.spec), "--out", str(out), "--workers", "2", "--gaits", str(args.gaits),
+           "--shrink-runs", str(args.shrink_runs), "--json"]
+    wall, code, stdout = _timed(cmd)
+    doc = json.loads(stdout)
+    rows = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    order = sorted(rows, key=lambda r: r["run_id"])
+    first = next((i + 1 for i, r in enumerate(order) if r["verdict"] != "passed"), None)
+    return {"spec": str(args.spec), "gaits": str(args.gaits), "wall_s": round(wall, 1), "exit": code,
+            "runs": len(rows), "runs_until_found": first, "failures": doc["failures"]}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="what", required=True)
+    t = sub.add_parser("throughput")
+    t.add_argument("spec", type=Path)
+    t.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    t.add_argument("--out", type=Path, required=True)
+    d = sub.add_parser("defect")
+    d.add_argument("spec", type=Path)
+    d.add_argument("--gaits", type=Path, required=True)
+    d.add_argument("--shrink-runs", type=int, default=8)
+    d.add_argument("--out", type=Path, required=True)
+    args = p.parse_args()
+    print(json.dumps(throughput(args) if args.what == "throughput" else defect(args), indent=2))
+
+
+if __name__ == "__main__":
+    main()
