@@ -9,7 +9,6 @@ walk them again.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -18,8 +17,6 @@ from hil.campaign.execute import Executor, Plan, Run, row_of
 from hil.campaign.generate import Course
 from hil.campaign.shrink import candidates, failed_signatures, target as target_of
 from hil.campaign.store import ResultStore
-
-log = logging.getLogger(__name__)
 
 FAILURES_DIR = "failures"
 SHRINK_FILE = "shrink.jsonl"

@@ -4,7 +4,8 @@ The client sends everything a run needs with the task: the course file's
 text, its gait table's text and the terrain model's bytes (scattered once per
 worker, ``Client.scatter(broadcast=True)``); the worker writes them into its
 own folder (``Worker.local_directory``/amos-campaign), walks the course with
-``hil.runner.run_scenario`` and returns ``BenchResult.to_dict()`` plus, for a
+``hil.runner.run_scenario`` (on the client's image folder where the worker's
+machine has that path, else on its own) and returns ``BenchResult.to_dict()`` plus, for a
 run that did not pass, its capture's bytes (the client keeps them in
 DIR/captures/). The worker's run folder is removed afterwards. Each start is
 logged as a Dask event (topic START_EVENT), so the client can record a run
@@ -64,6 +65,16 @@ def _model_file(folder: Path, model: bytes) -> Path:
     return path
 
 
+def _data(client_data: str | None) -> Path | None:
+    """The client's image folder where this machine has it; else this machine's own (None: its default)."""
+    if client_data and Path(client_data).is_dir():
+        return Path(client_data)
+    if client_data:
+        log.warning("no terrain images at %s on this worker: using its own ($AMOS_TERRAIN_DATA or "
+                    "../shared/data/terrain)", client_data)
+    return None
+
+
 def run_task(task: RunTask, model: bytes | None) -> dict[str, Any]:
     """Walk one course file on this worker; {"result": to_dict(), "capture": bytes or None, "worker": ...}."""
     from distributed import get_worker
@@ -84,8 +95,7 @@ def run_task(task: RunTask, model: bytes | None) -> dict[str, Any]:
     try:
         scenario = load_course_scenario(task.scenario_text, path)
         model_path = _model_file(folder, model) if model is not None else None
-        result = run_scenario(scenario, runs_dir=run_dir / "runs", model=model_path,
-                              data=Path(task.data) if task.data else None)
+        result = run_scenario(scenario, runs_dir=run_dir / "runs", model=model_path, data=_data(task.data))
         d = result.to_dict()
         if verdict_of(d) != "passed" and result.capture.is_file():
             capture = result.capture.read_bytes()
