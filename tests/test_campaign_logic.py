@@ -16,7 +16,7 @@ from hil.campaign.course_file import course_scenario
 from hil.campaign.errors import CampaignError
 from hil.campaign.generate import Course, Fault, generate, generate_course
 from hil.campaign.oracle import Settings, expectations
-from hil.campaign.shrink import SIMPLER, candidates, failed_signatures, signature, target
+from hil.campaign.shrink import SIMPLER, candidates, failed_signatures, failure_text, signature, target
 from hil.campaign.spec import load_spec, parse_spec
 from hil.campaign.store import ResultStore, pin_identity
 from hil.campaign.tasks import verdict_of
@@ -167,6 +167,8 @@ def test_failed_signatures_keep_the_checks_order() -> None:
     assert failed_signatures(result) == [("switches", ""), ("gait", "sand")]
     assert failed_signatures({"error": "x"}) == [("error", "")]
     assert target(result) == ("gait", "sand")  # the most specific, whatever the order
+    result["checks"][2]["detail"] = "expected wave, observed tripod"
+    assert failure_text(result, ("gait", "sand")) == "segment 1 sand gait: expected wave, observed tripod"
 
 
 def _size(c: Course) -> tuple[int, int, float]:

@@ -32,7 +32,7 @@ from hil.campaign.errors import CampaignError
 from hil.campaign.execute import Config, Executor, Plan, Run, check_configs, keep_capture, row_of, runs_of
 from hil.campaign.failures import SHRINK_FILE, shrink_run, write_failure
 from hil.campaign.generate import generate
-from hil.campaign.shrink import target
+from hil.campaign.shrink import failure_text, target
 from hil.campaign.oracle import Settings
 from hil.campaign.spec import CampaignSpec, load_spec
 from hil.campaign.store import RESULTS_FILE, ResultStore, pin_identity
@@ -117,10 +117,10 @@ def _shrink_all(executor: Executor, plan: Plan, rows: list[dict[str, Any]], runs
         run = runs[row["run_id"]]
         small, result, walked = shrink_run(executor, store, run, row["result"], budget, width)
         note = f" --model {plan.models[run.config.name]}" if run.config.model is not None else ""
-        path = write_failure(out, plan, run.course, small, result, walked, note)
+        path = write_failure(out, plan, run.course, small, result, key[1], walked, note)
         seen[key] = {"id": path.stem, "check": " ".join(key[1]).strip(), "segments": len(small.course.segments),
                      "course": small.course.describe(), "runs": walked, "file": str(path),
-                     "detail": (result.get("failures") or ["?"])[0], "also": []}
+                     "detail": failure_text(result, key[1]), "also": []}
         shrunk.append(seen[key])
 
 

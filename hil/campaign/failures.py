@@ -15,16 +15,11 @@ from typing import Any
 
 from hil.campaign.execute import Executor, Plan, Run, row_of
 from hil.campaign.generate import Course
-from hil.campaign.shrink import candidates, failed_signatures, target as target_of
+from hil.campaign.shrink import candidates, failed_signatures, failure_text, target as target_of
 from hil.campaign.store import ResultStore
 
 FAILURES_DIR = "failures"
 SHRINK_FILE = "shrink.jsonl"
-
-
-def _first_failure(result: dict[str, Any]) -> str:
-    failures = result.get("failures") or [result.get("error", "?")]
-    return str(failures[0])
 
 
 def shrink_run(executor: Executor, store: ResultStore, run: Run, result: dict[str, Any], budget: int,
@@ -54,15 +49,15 @@ def shrink_run(executor: Executor, store: ResultStore, run: Run, result: dict[st
 
 
 def write_failure(folder: Path, plan: Plan, original: Course, run: Run, result: dict[str, Any],
-                  walked: int, model_note: str) -> Path:
-    """DIR/failures/<id>.toml (and the gait table it names, beside it)."""
+                  check: tuple[str, str], walked: int, model_note: str) -> Path:
+    """DIR/failures/<id>.toml (and the gait table it names, beside it); check: the signature it keeps failing."""
     out = folder / FAILURES_DIR
     out.mkdir(parents=True, exist_ok=True)
     fid = f"{original.id}-s{run.seed}{run.config.suffix()}"
     gaits_name = f"gaits-{run.config.name}.toml"
     if run.config.gaits is not None:
         (out / gaits_name).write_text(run.config.gaits_text(), encoding="utf-8")
-    header = (f"# Failure {fid} (stack {run.config.name}): {_first_failure(result)}\n"
+    header = (f"# Failure {fid} (stack {run.config.name}): {failure_text(result, check)}\n"
               f"# Shrunk from {original.describe()} ({len(original.segments)} segment(s)) to "
               f"{len(run.course.segments)} segment(s) in {walked} run(s); the same emulator seed {run.seed}.\n"
               f"# Reproduce: amos-hil run {out / (fid + '.toml')}{model_note}\n")

@@ -51,6 +51,14 @@ def target(result: dict[str, Any]) -> tuple[str, str]:
     return min(sigs, key=lambda s: rank.get(s[0], len(rank)))
 
 
+def failure_text(result: dict[str, Any], sig: tuple[str, str]) -> str:
+    """"name: detail" of the run's first failed check with signature ``sig``."""
+    if "error" in result:
+        return f"error: {result['error']}"
+    return next((f"{c['name']}: {c.get('detail', '')}" for c in result.get("checks", ())
+                 if c.get("passed") is False and signature(c["name"]) == sig), "?")
+
+
 def _merged(segments: list[tuple[str, float]]) -> tuple[tuple[str, float], ...]:
     out: list[tuple[str, float]] = []
     for terrain, length in segments:
