@@ -101,7 +101,7 @@ def _walk(executor: Executor, store: ResultStore, runs: list[Run], out: Path) ->
             bar.update(1)
 
 
-def _shrink_all(executor: Executor, plan: Plan, rows: list[dict[str, Any]], runs: dict[str, Run], out: Path,
+def _shrink_all(executor: Executor, plan: Plan, rows: list[dict[str, Any]], runs: dict[str, Run], *, out: Path,
                 budget: int, width: int, shrunk: list[dict[str, Any]]) -> None:
     """Shrink the first failing run of each (stack, failed check) into ``shrunk``; later runs failing
     the same check are listed with it (``also``), not shrunk again."""
@@ -117,7 +117,7 @@ def _shrink_all(executor: Executor, plan: Plan, rows: list[dict[str, Any]], runs
         run = runs[row["run_id"]]
         small, result, walked = shrink_run(executor, store, run, row["result"], budget, width)
         note = f" --model {plan.models[run.config.name]}" if run.config.model is not None else ""
-        path = write_failure(out, plan, run.course, small, result, key[1], walked, note)
+        path = write_failure(out, plan, run.course, small, result, check=key[1], walked=walked, model_note=note)
         seen[key] = {"id": path.stem, "check": " ".join(key[1]).strip(), "segments": len(small.course.segments),
                      "course": small.course.describe(), "runs": walked, "file": str(path),
                      "detail": failure_text(result, key[1]), "also": []}
@@ -147,7 +147,8 @@ def run_campaign(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
             _walk(executor, store, runs, out)
             rows = [store.done[r.run_id] for r in runs]
             width = max(sum(client.nthreads().values()), 1)
-            _shrink_all(executor, plan, rows, {r.run_id: r for r in runs}, out, args.shrink_runs, width, shrunk)
+            _shrink_all(executor, plan, rows, {r.run_id: r for r in runs}, out=out, budget=args.shrink_runs,
+                        width=width, shrunk=shrunk)
         except KeyboardInterrupt:
             interrupted = True
     rows = [store.done[r.run_id] for r in runs if r.run_id in store.done]

@@ -48,7 +48,7 @@ def shrink_run(executor: Executor, store: ResultStore, run: Run, result: dict[st
     return run, result, walked
 
 
-def write_failure(folder: Path, plan: Plan, original: Course, run: Run, result: dict[str, Any],
+def write_failure(folder: Path, plan: Plan, original: Course, run: Run, result: dict[str, Any], *,
                   check: tuple[str, str], walked: int, model_note: str) -> Path:
     """DIR/failures/<id>.toml (and the gait table it names, beside it); check: the signature it keeps failing."""
     out = folder / FAILURES_DIR

@@ -201,7 +201,7 @@ def _classify(s: Settings, runs: list[_Run]) -> tuple[list[_Run], list[frozenset
     return out, states
 
 
-def _segment_expect(s: Settings, course: Course, runs: list[_Run], states: list[frozenset[str]],
+def _segment_expect(s: Settings, course: Course, runs: list[_Run], states: list[frozenset[str]], *,
                     k: int, i: int, starts: list[float]) -> SegmentExpect:
     """Segment i (of run k): its gait and energy where the rule says so."""
     terrain, length = course.segments[i]
@@ -259,7 +259,7 @@ def expectations(s: Settings, course: Course) -> CourseExpect:
     """The course's expectations under the rule of the module docstring."""
     runs, states = _classify(s, _runs(course))
     starts = [sum(length for _, length in course.segments[:i]) for i in range(len(course.segments))]
-    segs = [_segment_expect(s, course, runs, states, k, i, starts)
+    segs = [_segment_expect(s, course, runs, states, k=k, i=i, starts=starts)
             for k, r in enumerate(runs) for i in range(r.first, r.stop)]
     switches = None
     if all(r.kind != "undecided" for r in runs):
