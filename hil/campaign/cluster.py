@@ -38,6 +38,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         finally:
             client.close()
         return
+    if not logging.getLogger().isEnabledFor(logging.INFO):  # the scheduler runs here: its INFO lines only with -v
+        logging.getLogger("distributed").setLevel(logging.WARNING)
     n = workers or default_workers()
     if n < 1:
         raise CampaignError(f"--workers must be at least 1, got {n}")
