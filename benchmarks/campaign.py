@@ -5,7 +5,9 @@
     # a planted defect: runs until found, size of the shrunk course
     .venv/bin/python benchmarks/campaign.py defect fixtures/campaigns/defect.toml \\
         --gaits fixtures/campaigns/gaits-vegetated-wave.toml --out /tmp/defect
-    # the big campaign itself is the command: amos-hil campaign SPEC --out DIR (resumable)
+    # the big campaign itself is the command: amos-hil campaign SPEC --out DIR (resumable);
+    # the summary of a folder as far as a stopped campaign got:
+    .venv/bin/python benchmarks/campaign.py summary DIR
 
 Every number is wall time of the whole command on this machine, as it was loaded at the time.
 """
@@ -69,6 +71,21 @@ def defect(args: argparse.Namespace) -> dict:
             "runs": len(rows), "runs_until_found": first, "failures": doc["failures"]}
 
 
+def summary(args: argparse.Namespace) -> dict:
+    """The summary, report.md and junit.xml of a campaign folder as far as it got (a stopped campaign)."""
+    from hil.campaign import report
+    from hil.campaign.store import RESULTS_FILE, ResultStore
+
+    rows = list(ResultStore(args.out / RESULTS_FILE).done.values())
+    doc = report.summarize(rows)
+    report.write_junit(rows, args.out / report.JUNIT_FILE, args.out.name)
+    report.write_markdown(doc, rows, args.out, args.out.name)
+    doc["text"] = report.format_summary(doc)
+    doc["sim_s"] = round(sum(float(r["result"].get("steps") or 0) for r in rows) * 0.0373, 0)
+    doc["run_wall_s"] = round(sum(float(r["result"].get("wall_s") or 0) for r in rows), 0)
+    return doc
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="what", required=True)
@@ -81,8 +98,10 @@ def main() -> None:
     d.add_argument("--gaits", type=Path, required=True)
     d.add_argument("--shrink-runs", type=int, default=8)
     d.add_argument("--out", type=Path, required=True)
+    s = sub.add_parser("summary")
+    s.add_argument("out", type=Path)
     args = p.parse_args()
-    print(json.dumps(throughput(args) if args.what == "throughput" else defect(args), indent=2))
+    print(json.dumps({"throughput": throughput, "defect": defect, "summary": summary}[args.what](args), indent=2))
 
 
 if __name__ == "__main__":
