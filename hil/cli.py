@@ -27,7 +27,7 @@ PROGRAM = Program(
     prog="amos-hil",
     description=__doc__.splitlines()[0],
     command_modules=("hil.session", "hil.catalog", "hil.info", "hil.calibrate", "hil.compare", "hil.bounds",
-                     "hil.triage", "hil.replay", "hil.harvest"),
+                     "hil.triage", "hil.replay", "hil.harvest", "hil.campaign.cli"),
     errors=(AmosError, EmulatorError),
     exit_codes=HIL_EXIT_CODES,
 )
