@@ -43,9 +43,10 @@ def data_required() -> bool:
 
 
 def real_data(folder: Path) -> Path:
-    """``folder`` if it is there; else skip the test, or fail it under AMOS_REQUIRE_DATA=1."""
+    """``folder``, absolute (tests symlink into it), if it is there; else skip the test, or fail it
+    under AMOS_REQUIRE_DATA=1."""
     if folder.is_dir():
-        return folder
+        return folder.resolve()
     where = folder.resolve()
     if data_required():
         pytest.fail(f"{where} is absent and {REQUIRE_ENV}=1 (.ci/run) requires the real images: "

@@ -213,6 +213,8 @@ def realtime_emulator(emulator):
     return emulator("--mode", "realtime")
 
 
+@pytest.mark.realtime  # a wall-clock run: on a loaded host the reopened camera may not be
+# classified again before the duration ends (seen in the suite at load 10)
 def test_a_stream_that_drops_mid_run_is_reopened_and_classification_resumes(
         realtime_emulator, mjpeg, bench_model, tmp_path: Path) -> None:
     if bench_model is None:
@@ -237,6 +239,8 @@ def test_a_stream_that_drops_mid_run_is_reopened_and_classification_resumes(
     assert summary["steps"] == round(12 / 0.0372)
 
 
+@pytest.mark.realtime  # a wall-clock run: on a loaded host the reopened camera may not be
+# classified again before the duration ends (seen in the suite at load 10)
 def test_a_camera_that_never_comes_back_fails_the_scenario_naming_it(
         realtime_emulator, mjpeg, bench_model, tmp_path: Path) -> None:
     if bench_model is None:

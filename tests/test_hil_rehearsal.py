@@ -205,7 +205,7 @@ def test_a_rig_run_without_marks_or_a_terminal_is_incomplete_naming_the_checks(t
     assert rig["verdict"] == "incomplete" and not rig["passed"] and rig["boundaries"] == "none"
     assert "amos-hil: fig12b incomplete: segment 0 gravel gait: not run: no boundaries" in proc.stderr
     assert "amos-hil: fig12b incomplete: transition into tripod at 1.5 m: not run" in proc.stderr
-    assert {c["name"] for c in rig["checks"] if c["status"] == "held"} == {"exit"}
+    assert {c["name"] for c in rig["checks"] if c["status"] == "held"} == {"exit", "vision gap"}
 
 
 OPERATOR_SCENARIO = """

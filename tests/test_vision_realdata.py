@@ -45,7 +45,7 @@ def test_objects_beat_chance(objects_dir):
     assert result.accuracy > 0.45  # chance is 0.2
 
 
-def test_train_all_on_a_harvested_size_folder_of_7_per_class(terrain_dir, tmp_path, capsys):
+def test_train_all_on_a_harvested_size_folder_of_7_per_class(terrain_dir, tmp_path, capsys, caplog):
     """README: the smallest folder `vision train --all` takes is k images per class for k folds (7 ≥ 5 and ≥ 2)."""
     import json
     import shutil
@@ -65,7 +65,9 @@ def test_train_all_on_a_harvested_size_folder_of_7_per_class(terrain_dir, tmp_pa
         report = json.loads(captured.out)
         assert report["n_train"] == 21 and report["cross_validation"]["folds"] == int(folds)
         assert report["cross_validation"]["n"] == 21  # every image predicted once
-        assert "narrowed from 5" in captured.err  # 7 pictures cannot keep 5 files each side of a test block
+        # 7 pictures cannot keep 5 files each side of a test block (logged: stderr from the command line)
+        assert "narrowed from 5" in caplog.text
+        caplog.clear()
     assert main(["vision", "train", "--all", str(data), "--folds", "8", "--out", str(model)]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "8-fold cross-validation needs 8 images per class" in err
