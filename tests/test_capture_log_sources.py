@@ -123,4 +123,7 @@ def test_a_bench_run_logs_stack_emulator_and_bench_records(tmp_path, caplog):
     bench = by_source["bench"]
     assert any(m["name"] == "bench:hil.runner_processes" and m["message"].startswith("stack: ") for m in bench)
     assert all(m["file"].endswith(".py") and m["line"] > 0 for m in bench)
-    assert all(started <= m.log_time_ns <= time.time_ns() for m in logs)
+    # one clock for all three: lockstep log time is the start plus simulated time, which runs ahead
+    # of the wall clock when the run is faster than real time
+    end = max(time.time_ns(), started + int((result.scenario.duration_s + 1.0) * 1e9))
+    assert all(started <= m.log_time_ns <= end for m in logs)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import select
 
 import numpy as np
 import pytest
@@ -62,7 +63,9 @@ def test_progress_is_silent_when_piped_and_shown_on_a_terminal() -> None:
         with os.fdopen(follower, "w", closefd=False) as tty:
             assert list(progress(["a", "b"], "sweep stiff", tty)) == ["a", "b"]
             tty.flush()
-        shown = os.read(leader, 4096).decode()
+        shown = ""  # a pty hands the bar over in pieces: read all of it (until quiet for 1 s)
+        while select.select([leader], [], [], 1.0)[0]:
+            shown += os.read(leader, 4096).decode()
     finally:
         os.close(leader)
         os.close(follower)
