@@ -36,10 +36,10 @@ import numpy as np
 
 from hil.errors import HilError
 from hil.runner_marks import MARKS_TOPIC
+# The camera's look-ahead: the point on the ground at the picture's centre, ahead of the body
+# (the emulator's camera model; measure it on the rig and give --ahead).
+from emulator.camera import CAMERA_AHEAD_M as AHEAD_M
 
-#: The camera's look-ahead: the point on the ground at the picture's centre, ahead of the body
-#: (the emulator's camera model, emulator.camera.CAMERA_AHEAD_M; measure it on the rig).
-AHEAD_M = 0.3
 #: Frames whose look-ahead point is this close to a boundary show both terrains: skipped.
 MARGIN_M = 0.1
 CAMERA_TOPIC = "/camera/image"

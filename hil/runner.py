@@ -96,8 +96,9 @@ def safe_file_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".") or "scenario"
 
 
-def _run_dir(base: Path, name: str) -> Path:
-    """A new folder ``<base>/<name>-<timestamp>`` (always inside base, whatever the scenario's name)."""
+def new_run_folder(base: Path, name: str, what: str = "run") -> Path:
+    """A new folder ``<base>/<name>-<timestamp>`` (always inside base, whatever the scenario's name);
+    what: the folder's kind, for the error ("run", "batch")."""
     if base.exists() and not base.is_dir():
         raise RunnerError(f"--runs {base} is not a folder")
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -109,8 +110,8 @@ def _run_dir(base: Path, name: str) -> Path:
         except FileExistsError:
             continue
         except OSError as exc:  # a file in the way, a forbidden folder
-            raise RunnerError(f"--runs {base}: cannot create a run folder: {exc.strerror or exc}") from None
-    raise RunnerError(f"cannot create a run folder under {base}")
+            raise RunnerError(f"--runs {base}: cannot create a {what} folder: {exc.strerror or exc}") from None
+    raise RunnerError(f"cannot create a {what} folder under {base}")
 
 
 def stack_args(scenario: Scenario, record: Path, clock: str, live: str | None = None) -> list[str]:
@@ -333,7 +334,7 @@ def run_scenario(
         read_marks_file(marks, scenario, scenario.duration_s)
     t0 = time.perf_counter()
     phases: dict[str, float] = {}
-    run_dir = _run_dir(Path(runs_dir), scenario.name)
+    run_dir = new_run_folder(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", scenario.mode if rig is None else rig.clock, live)
     with BenchLogs() as logs:
         truth_file = None

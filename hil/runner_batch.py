@@ -30,7 +30,7 @@ from typing import IO, Any
 
 from amos.exit_codes import EXIT_ERROR, EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, EXIT_SIGNAL_BASE, EXIT_SKIPPED
 from amos.runtime.supervision import parent_death_preexec
-from hil.runner import safe_file_name
+from hil.runner import new_run_folder, safe_file_name
 from hil.runner_processes import RunnerError
 
 #: A run stopped by Ctrl-C, SIGTERM, SIGHUP or SIGQUIT (128 + N): interrupted, the robot stands.
@@ -108,7 +108,7 @@ def run_batch(args: argparse.Namespace) -> int:
     check_batch(args)
     own_session = args.jobs > 1  # parallel runs get Ctrl-C from here, once; a lone run from the terminal
     queue = [Job(s, child_command(args, s)) for s in args.scenario]
-    outputs = _outputs_dir(Path(args.runs))
+    outputs = new_run_folder(Path(args.runs), "batch", "batch")
     stems = {id(job): outputs / f"{i:02d}-{safe_file_name(job.scenario.stem)}" for i, job in enumerate(queue)}
     running: list[Job] = []
     results: list[tuple[Job, int, str]] = []
@@ -143,21 +143,6 @@ def run_batch(args: argparse.Namespace) -> int:
         print(_summary(results, args.jobs, time.perf_counter() - t0))
     print(f"amos-hil: each run's output is kept in {outputs}", file=sys.stderr)
     return batch_exit_code([code for _, code, _ in results])
-
-
-def _outputs_dir(runs: Path) -> Path:
-    """A new ``<runs>/batch-<time>`` folder for the runs' outputs."""
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    for k in range(100):
-        path = runs / (f"batch-{stamp}" + (f"-{k}" if k else ""))
-        try:
-            path.mkdir(parents=True)
-            return path
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            raise RunnerError(f"--runs {runs}: cannot create the batch's folder: {exc.strerror or exc}") from None
-    raise RunnerError(f"cannot create a batch folder under {runs}")
 
 
 def _report(job: Job, as_json: bool) -> str:

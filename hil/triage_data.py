@@ -38,13 +38,12 @@ from amos.capture import (
 from amos.control import CONTROL_PERIOD_S
 from hil.errors import HilError
 from hil.paths import PACKAGED_SCENARIOS
+from emulator.camera import CAMERA_AHEAD_M  # how far ahead of the body the camera looks
 
 #: The camera topic (TRUTH_TOPIC and ASSERTIONS_TOPIC, the bench's own, come from amos.capture).
 CAMERA_TOPIC = "/camera/image"
 #: Metadata key (record "amos") of the scenario's TOML text (hil.runner stores it).
 SCENARIO_KEY = "scenario_toml"
-#: How far ahead of the body the camera looks (emulator.camera.CAMERA_AHEAD_M).
-CAMERA_AHEAD_M = 0.3
 
 
 class TriageError(HilError):

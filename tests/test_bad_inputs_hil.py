@@ -281,7 +281,7 @@ def test_run_folder_names_are_safe_file_names(name: str, safe: str) -> None:
 
 
 def test_a_scenario_named_dot_dot_runs_inside_runs(tmp_path: Path) -> None:
-    from hil.runner import _run_dir
+    from hil.runner import new_run_folder
 
-    run = _run_dir(tmp_path / "runs", "../x")
+    run = new_run_folder(tmp_path / "runs", "../x")
     assert run.parent == tmp_path / "runs" and run.name.startswith("_x-")

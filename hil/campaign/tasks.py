@@ -29,8 +29,6 @@ log = logging.getLogger(__name__)
 
 #: The Dask event topic of a run's start (Worker.log_event / Client.get_events).
 START_EVENT = "amos-campaign-start"
-#: Verdicts of issue 19's BenchResult.to_dict()["verdict"], and "error" for a run that raised.
-VERDICTS = ("passed", "failed", "incomplete", "interrupted", "skipped", "error")
 
 
 @dataclass(frozen=True)
