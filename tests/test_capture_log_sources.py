@@ -39,6 +39,9 @@ exit = "ok"
 """
 
 
+#: How far a short lockstep run's log times may run ahead of the wall clock.
+LOCKSTEP_AHEAD_NS = 60 * 10**9
+
 def _logs(path):
     """The /log messages of a capture, each validated against the capture's schema of /log."""
     cap = read_capture(path)
@@ -84,7 +87,9 @@ def test_the_classifier_process_and_the_emulator_log_into_the_capture(emulator, 
     assert any(m["message"].startswith("first frame 90x160x3 classified as ") and m["level"] == 2
                and m["file"].endswith("vision_server.py") and m["line"] > 0 for m in classifier), classifier
     assert any(m.message["name"].startswith("amos:amos.runtime") and m.message["level"] == 3 for m in own)
-    assert all(started <= m.log_time_ns <= time.time_ns() for m in own)
+    # one clock: lockstep log time is the start plus simulated time, which may run ahead of the wall
+    # clock (a wrong clock, from 1970 or from 0, is off by decades)
+    assert all(started <= m.log_time_ns <= time.time_ns() + LOCKSTEP_AHEAD_NS for m in own)
 
     rows = read_emulator_logs(emu_log)
     assert any(r["message"] == "fault: dropped the reply to a sensor request" for r in rows)
@@ -123,7 +128,5 @@ def test_a_bench_run_logs_stack_emulator_and_bench_records(tmp_path, caplog):
     bench = by_source["bench"]
     assert any(m["name"] == "bench:hil.runner_processes" and m["message"].startswith("stack: ") for m in bench)
     assert all(m["file"].endswith(".py") and m["line"] > 0 for m in bench)
-    # one clock for all three: lockstep log time is the start plus simulated time, which runs ahead
-    # of the wall clock when the run is faster than real time
-    end = max(time.time_ns(), started + int((result.scenario.duration_s + 1.0) * 1e9))
-    assert all(started <= m.log_time_ns <= end for m in logs)
+    # one clock for all three (lockstep log time may run ahead of the wall clock: see above)
+    assert all(started <= m.log_time_ns <= time.time_ns() + LOCKSTEP_AHEAD_NS for m in logs)
