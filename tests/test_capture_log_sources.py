@@ -42,6 +42,7 @@ exit = "ok"
 #: How far a short lockstep run's log times may run ahead of the wall clock.
 LOCKSTEP_AHEAD_NS = 60 * 10**9
 
+
 def _logs(path):
     """The /log messages of a capture, each validated against the capture's schema of /log."""
     cap = read_capture(path)
