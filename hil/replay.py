@@ -99,8 +99,8 @@ def replay(path: str | Path, scenario: Path | None = None, diagram: Path | None 
         diagram = capture.path.parent / "gait.png"
     result = BenchResult(sc, evaluation, summary, capture.path.parent, capture.path, diagram,
                          time.perf_counter() - t0,
-                         boundaries=boundary_source(obs.x_m is not None, obs.marks is not None, False)
-                         .replace("operator", "recorded"))
+                         boundaries=boundary_source(obs.x_m is not None,
+                                                    "recorded" if obs.marks is not None else None))
     info = {
         "lost": {"complete": capture.complete, "lost_bytes": capture.lost_bytes,
                  "lost_messages": capture.lost_messages},

@@ -285,7 +285,7 @@ def _check_run(scenario: Scenario, run_dir: Path, summary: dict[str, Any], truth
     stack_mcap.unlink()
     diagram = draw_diagram(scenario, evaluation, run_dir / "gait.png")
     phases["check_s"] = time.perf_counter() - t
-    source = boundary_source(bool(truth), marks is not None, rig is not None and rig.marks is not None)
+    source = boundary_source(bool(truth), None if marks is None else "file" if rig.marks else "operator")
     return evaluation, obs, capture, diagram, source
 
 

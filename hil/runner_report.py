@@ -77,13 +77,12 @@ class BenchResult:
 _MARK = {"held": "ok  ", "failed": "FAIL", "not run": "MISS", "not applicable": "n/a "}
 
 
-def boundary_source(truth: bool, marks: bool, marks_file: bool) -> str:
-    """Where a run's segment boundaries came from: "truth", "marks (file)", "marks (operator)" or "none"."""
+def boundary_source(truth: bool, marks: str | None) -> str:
+    """Where a run's segment boundaries came from: "truth", "marks (<marks>)" (marks: where the marks
+    came from: "file", "operator", "recorded") or "none"."""
     if truth:
         return "truth"
-    if marks:
-        return "marks (file)" if marks_file else "marks (operator)"
-    return "none"
+    return f"marks ({marks})" if marks is not None else "none"
 
 
 def format_table(result: BenchResult) -> str:
