@@ -169,3 +169,39 @@ def test_the_reach_watcher_reads_the_truth_as_it_grows(tmp_path: Path) -> None:
     with truth.open("a", encoding="utf-8") as f:
         f.write('{"x_m": 1.02}\n')
     assert reached()
+
+
+def test_the_reach_watcher_waits_for_a_stop_point_told_later(tmp_path: Path) -> None:
+    """The fixed walks start before the adaptive run's reach is known: past it already, they stop once told."""
+    from hil.bench.capture import BodyReached, StopPoint
+
+    truth, point = tmp_path / "truth.jsonl", StopPoint()
+    reached = BodyReached(truth, point)
+    truth.write_text('{"x_m": 0.5}\n{"x_m": 1.5}\n{"x_m": 1.2}\n', encoding="utf-8")
+    assert not reached()  # not told: walks on
+    point.set(2.0)
+    assert not reached()
+    point.set(1.4)  # told later: the furthest row read before counts
+    assert reached() and point.wait() == 1.4
+
+
+@pytest.mark.hil
+def test_fixed_walks_abandoned_with_their_adaptive_walk_stop_and_stand(tmp_path: Path) -> None:
+    """When the adaptive walk fails, the fixed walks begun beside it stop where they are; none is left running."""
+    from amos.capture import read_run
+    from hil.campaign.compare import FixedWalks
+    from hil.campaign.session import amendments_for
+
+    scenario = parse_scenario({"name": "gone", "duration_s": 60.0, "mode": "lockstep", "camera": {"images": "none"},
+                               "segment": [{"terrain": "floor", "length_m": 10.0}],
+                               "expect": {"adaptive_saving_min": 0.05}})
+    (saving,) = amendments_for(scenario)
+    saving.begin(scenario, tmp_path)
+    walks = saving._walks
+    assert isinstance(walks, FixedWalks)
+    saving.abandon()
+    assert all(w.done() and w.exception() is None for w in walks._walks.values())
+    for capture in walks.work.glob("*/capture.mcap"):
+        run = read_run(capture)
+        assert run.summary["stop_reason"] == "interrupted" and run.steps * 0.0372 < 30.0, (capture, run.steps)
+    assert len(list(walks.work.glob("*/capture.mcap"))) == 3

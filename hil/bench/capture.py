@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -83,14 +84,35 @@ class TruthTail:
         return [json.loads(line) for line in lines if line.strip()]
 
 
-class BodyReached:
-    """Called while a run goes on: True once the emulator's truth file shows the body at or past ``x_m``."""
+class StopPoint:
+    """Where a walk stops, told while it goes on (from another thread): ``x_m`` is None until ``set``."""
 
-    def __init__(self, truth: Path, x_m: float) -> None:
-        self.tail, self.x_m = TruthTail(truth), x_m
+    def __init__(self) -> None:
+        self.x_m: float | None = None
+        self._told = threading.Event()
+
+    def set(self, x_m: float) -> None:
+        self.x_m = x_m
+        self._told.set()
+
+    def wait(self) -> float:
+        """The distance, once told."""
+        self._told.wait()
+        assert self.x_m is not None
+        return self.x_m
+
+
+class BodyReached:
+    """Called while a run goes on: True once the emulator's truth file shows the body at or past ``x_m``
+    (a StopPoint: once it is told, at or past that distance)."""
+
+    def __init__(self, truth: Path, x_m: float | StopPoint) -> None:
+        self.tail, self.goal, self.furthest_m = TruthTail(truth), x_m, -np.inf
 
     def __call__(self) -> bool:
-        return any(row.get("x_m", 0.0) >= self.x_m for row in self.tail.new_rows())
+        self.furthest_m = max([self.furthest_m, *(row.get("x_m", 0.0) for row in self.tail.new_rows())])
+        x_m = self.goal.x_m if isinstance(self.goal, StopPoint) else self.goal
+        return x_m is not None and self.furthest_m >= x_m
 
 
 def truth_offset_ns(stack_capture: Any, truth: list[dict[str, Any]]) -> int:

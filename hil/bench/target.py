@@ -14,7 +14,7 @@ from typing import Any, Callable, Protocol
 
 from amos.capture import NEURONS_TOPIC, Capture
 from amos.control import CONTROL_PERIOD_S
-from hil.bench.capture import BodyReached, check_truth_covers, read_truth
+from hil.bench.capture import BodyReached, StopPoint, check_truth_covers, read_truth
 from hil.bench.errors import RunnerError, ScenarioSkipped
 from hil.bench.marks import Mark, Operator, read_marks_file, run_end_s, step_times_s
 from hil.bench.model import check_model, default_model, ensure_model, image_source
@@ -47,7 +47,7 @@ class Target(Protocol):
         that do not fit it (RunnerError)."""
 
     def walk(self, scenario: Scenario, run_dir: Path, args: list[str], phases: dict[str, float], *,
-             stop_at_m: float | None = None) -> Walked:
+             stop_at_m: float | StopPoint | None = None) -> Walked:
         """Run the stack (its arguments before the port and camera: ``args``) against the target."""
 
     def verify(self, walked: Walked, run_dir: Path) -> None:
@@ -109,7 +109,7 @@ class EmulatorTarget:
         return None  # the emulator runs every scenario
 
     def walk(self, scenario: Scenario, run_dir: Path, args: list[str], phases: dict[str, float], *,
-             stop_at_m: float | None = None) -> Walked:
+             stop_at_m: float | StopPoint | None = None) -> Walked:
         """Start the emulator, run the stack against it (until the body reaches stop_at_m), stop it."""
         emulator = None
         try:
@@ -195,7 +195,7 @@ class RigTarget:
             read_marks_file(self.marks, scenario, scenario.duration_s)
 
     def walk(self, scenario: Scenario, run_dir: Path, args: list[str], phases: dict[str, float], *,
-             stop_at_m: float | None = None) -> Walked:
+             stop_at_m: float | StopPoint | None = None) -> Walked:
         """Drive the stack against the port: prompt the operator, run (stop_at_m is for the emulator)."""
         link_args = ["--port", self.port]
         if self.camera is not None:

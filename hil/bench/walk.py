@@ -12,16 +12,17 @@ need more walks come in as amendments (hil.campaign.session).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Iterator, Protocol, Sequence
 
 from amos.capture import Capture, read_capture
-from hil.bench.capture import merge_capture
+from hil.bench.capture import StopPoint, merge_capture
 from hil.catalog import SCENARIO_KEY
 from hil.bench.errors import RunnerError, ScenarioSkipped
 from hil.bench.logs import EMULATOR_LOG_FILE, BenchLogs, read_emulator_logs
@@ -94,10 +95,32 @@ def stack_args(scenario: Scenario, record: Path, clock: str, live: str | None = 
     return args
 
 
-#: A check added to a walk's evaluation by whoever runs the walk (a session: hil.campaign.session), given
-#: (evaluation, scenario, observation, run folder); applied before the capture is written. A walk
-#: never walks again: checks that need more walks (the adaptive saving) come in as amendments.
-Amendment = Callable[[Evaluation, Scenario, Observation, Path], Evaluation]
+class Amendment(Protocol):
+    """A check added to a walk's evaluation by whoever runs the walk (a session: hil.campaign.session).
+    A walk never walks again: checks that need more walks (the adaptive saving) come in as amendments,
+    and their walks may go on beside it."""
+
+    def begin(self, scenario: Scenario, run_dir: Path) -> None:
+        """Called once the run folder exists, before the walk."""
+
+    def abandon(self) -> None:
+        """Called if the walk fails before its evaluation: stop what ``begin`` started."""
+
+    def __call__(self, evaluation: Evaluation, scenario: Scenario, obs: Observation, run_dir: Path) -> Evaluation:
+        """The evaluation with the check added; called before the capture is written."""
+
+
+@contextlib.contextmanager
+def _amending(amendments: Sequence[Amendment], scenario: Scenario, run_dir: Path) -> Iterator[None]:
+    """Begin the amendments; abandon them if the walk fails."""
+    for amend in amendments:
+        amend.begin(scenario, run_dir)
+    try:
+        yield
+    except BaseException:
+        for amend in amendments:
+            amend.abandon()
+        raise
 
 
 @dataclass(frozen=True)
@@ -154,7 +177,7 @@ def run_scenario(
     live: str | None = None,
     live_wait_s: float | None = None,
     pace: float | None = None,
-    stop_at_m: float | None = None,
+    stop_at_m: float | StopPoint | None = None,
     amendments: Sequence[Amendment] = (),
 ) -> BenchResult:
     """Walk one scenario on a target (default: the emulator with the bench's model) and evaluate it.
@@ -166,8 +189,8 @@ def run_scenario(
     the walk is the same). stop_at_m (emulator only): stop the stack, as
     Ctrl-C does, once the body has walked that far (the run then reads as
     interrupted; `amos-hil compare` walks a fixed gait only as far as the
-    adaptive run went). amendments: checks added to the evaluation before the
-    capture is written (see Amendment).
+    adaptive run went, a StopPoint told while it walks). amendments: checks
+    added to the evaluation before the capture is written (see Amendment).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -185,7 +208,7 @@ def run_scenario(
     phases: dict[str, float] = {}
     run_dir = new_run_folder(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", clock, live, live_wait_s, pace)
-    with BenchLogs() as logs:
+    with BenchLogs() as logs, _amending(amendments, scenario, run_dir):
         walked = target.walk(scenario, run_dir, args, phases, stop_at_m=stop_at_m)
         t = time.perf_counter()
         observed = _observe(scenario, target, run_dir, walked)

@@ -1,14 +1,15 @@
 """`amos-hil compare SCENARIO`: the adaptive stack against each fixed gait on the same course.
 
-The scenario's course is walked first by the adaptive stack as ``amos-hil
-run`` walks it (the scenario's gait table, the camera and the classifier),
-then once per fixed gait: a copy of the scenario's table with every terrain
-group mapped to the tripod, the tetrapod or the wave c (no camera: nothing
-could change the gait), same seed and course. Fixed runs may last
+The scenario's course is walked by the adaptive stack as ``amos-hil run``
+walks it (the scenario's gait table, the camera and the classifier) and,
+beside it, once per fixed gait: a copy of the scenario's table with every
+terrain group mapped to the tripod, the tetrapod or the wave c (no camera:
+nothing could change the gait), same seed and course. The fixed walks start
+with the adaptive one, at a lower priority (FIXED_WALK_NICE), may last
 FIXED_DURATION_FACTOR times as long, because a wrong gait crosses a ground
 slowly (the tripod digs into sand at 0.02 m/s), and stop as soon as the body
-is past the adaptive run's reach (the steps up to it are those of a walk
-that went on: lockstep runs are deterministic).
+is past the adaptive run's reach, once that is known (the steps up to it are
+those of a walk that went on: lockstep runs are deterministic).
 
 A fixed run that still falls short of the adaptive run's reach walks once
 more, long enough at the speed it showed. The stretch compared is the same
@@ -26,6 +27,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import os
 import sys
 import time
 from collections import Counter
@@ -37,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from emulator.progress import progress
-from hil.bench.processes import stop_stacks
+from hil.bench.capture import StopPoint
 from hil.bench.target import EmulatorTarget
 from hil.bench.walk import run_scenario
 from hil.check.assertions import Check, Evaluation, Observation, saving_check
@@ -56,6 +58,9 @@ FIXED_DURATION_FACTOR = 2.5
 RETRY_MARGIN = 1.3
 #: A fixed run stops this far past the adaptive run's reach (it is measured up to the reach only).
 REACH_MARGIN_M = 0.05
+#: Added to the niceness of the fixed runs' processes: they take what the adaptive walk beside them
+#: leaves of the cores, so they do not walk far past its reach before it is known.
+FIXED_WALK_NICE = 10
 
 
 class CompareError(HilError):
@@ -170,76 +175,118 @@ def _reach(obs: Observation) -> float:
 
 
 def _walk(run: Scenario, table: str, work: Path, model: Path | None, data: Path | None,
-          reach_m: float | None = None) -> Observation:
-    """One walk's observation; with reach_m it stops once the body is that far (or at its duration).
-    A plain walk: no amendments, so nothing walks again."""
-    stop_at = None if reach_m is None else reach_m + REACH_MARGIN_M
+          stop_at: StopPoint | None = None) -> Observation:
+    """One walk's observation; with stop_at it stops once the body is past that point (told while the
+    walk goes on), or at its duration. A plain walk: no amendments, so nothing walks again."""
     result = run_scenario(run, EmulatorTarget(model, data), runs_dir=work, stop_at_m=stop_at)
     obs = result.observation
-    stopped_there = reach_m is not None and result.evaluation.outcome == "interrupted" and _reach(obs) >= reach_m
+    stopped_there = stop_at is not None and result.evaluation.outcome == "interrupted" \
+        and _reach(obs) >= stop_at.wait() - REACH_MARGIN_M
     if result.evaluation.outcome != "ok" and not stopped_there:  # a safety stop, or Ctrl-C before the reach
         raise CompareError(f"the {table} run stopped early ({result.evaluation.outcome}: "
                            f"{result.summary.get('stop_reason', '?')}); see {result.capture}")
     return obs
 
 
-def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | None = None, data: Path | None = None,
-            adaptive_obs: Observation | None = None) -> Comparison:
-    """Walk the adaptive stack (unless its observation is given), then the fixed gaits side by side
-    (each its own emulator and stack, in a thread of this process; lockstep walks do not depend on
-    the machine's load, so their numbers are those of walks one after another); measure the stretch."""
+class FixedWalks:
+    """The fixed gaits' walks of a course, all started at once beside the adaptive walk, each in a thread
+    of this process with its own emulator and stack. They walk until told the adaptive run's reach
+    (``measure``) and stop REACH_MARGIN_M past it: lockstep walks do not depend on the machine's load,
+    so their steps up to the reach are those of walks made once it is known."""
+
+    def __init__(self, scenario: Scenario, runs_dir: Path, model: Path | None, data: Path | None) -> None:
+        self.scenario = scenario
+        self.work = Path(runs_dir) / f"{scenario.name}-compare-{time.strftime('%Y%m%d-%H%M%S')}"
+        self.work.mkdir(parents=True, exist_ok=True)
+        self.stop_at = StopPoint()
+        self._pool = ThreadPoolExecutor(len(GAITS), thread_name_prefix="fixed-walk")
+        self._walks = {gait: self._pool.submit(_fixed_walk, scenario, gait, self.work, model, data, self.stop_at)
+                       for gait in GAITS}
+
+    def measure(self, adaptive_obs: Observation) -> Comparison:
+        """Tell the walks the adaptive run's reach, wait for them, measure the stretch up to it."""
+        observed = {"adaptive": adaptive_obs}
+        try:
+            x_end = _reach(adaptive_obs)
+            self.stop_at.set(x_end + REACH_MARGIN_M)
+            for gait in progress(GAITS, f"compare {self.scenario.name}"):
+                observed[gait] = self._walks[gait].result()
+            self._pool.shutdown()
+        except BaseException:  # a Ctrl-C reaches this thread only: the other walks stop too
+            self.abandon()
+            raise
+        runs = tuple(course_energy(t, self.scenario, observed[t], x_end) for t in ("adaptive", *GAITS))
+        return Comparison(self.scenario.name, runs, self.work)
+
+    def abandon(self) -> None:
+        """Stop the walks where they are (each stands; nothing is measured) and wait for them."""
+        self.stop_at.set(0.0)
+        self._pool.shutdown()
+        for walk in self._walks.values():
+            if walk.exception() is not None:
+                log.info("%s: an abandoned fixed walk ended with %s", self.scenario.name, walk.exception())
+
+
+def compare(scenario: Scenario | str | Path, *, runs_dir: Path, model: Path | None = None,
+            data: Path | None = None) -> Comparison:
+    """Walk the adaptive stack and, beside it, the fixed gaits (FixedWalks); measure the stretch."""
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    work = Path(runs_dir) / f"{scenario.name}-compare-{time.strftime('%Y%m%d-%H%M%S')}"
-    work.mkdir(parents=True, exist_ok=True)
-    if adaptive_obs is None:
-        adaptive_obs = _walk(scenario, "adaptive", work, model, data)
-    x_end = _reach(adaptive_obs)
-    observed = {"adaptive": adaptive_obs}
-    with ThreadPoolExecutor(len(GAITS), thread_name_prefix="fixed-walk") as pool:
-        walks = {gait: pool.submit(_fixed_walk, scenario, gait, work, model, data, x_end) for gait in GAITS}
-        try:
-            for gait in progress(GAITS, f"compare {scenario.name}"):
-                observed[gait] = walks[gait].result()
-        except BaseException:  # Ctrl-C reaches this thread only: the other walks' stacks stop and stand
-            stop_stacks()
-            raise
-    runs = tuple(course_energy(t, scenario, observed[t], x_end) for t in ("adaptive", *GAITS))
-    return Comparison(scenario.name, runs, work)
+    walks = FixedWalks(scenario, runs_dir, model, data)
+    try:
+        adaptive_obs = _walk(scenario, "adaptive", walks.work, model, data)
+    except BaseException:
+        walks.abandon()
+        raise
+    return walks.measure(adaptive_obs)
 
 
 def _fixed_walk(scenario: Scenario, gait: str, work: Path, model: Path | None, data: Path | None,
-                x_end: float) -> Observation:
-    """The fixed gait's walk to x_end; one that falls short walks once more, long enough at the speed it showed."""
+                stop_at: StopPoint) -> Observation:
+    """The fixed gait's walk to stop_at; one that falls short walks once more, long enough at the speed it showed."""
+    os.nice(FIXED_WALK_NICE)  # on Linux a thread's own niceness, which the processes it starts inherit
     run = fixed_scenario(scenario, gait, work)
-    obs = _walk(run, gait, work, model, data, x_end)
-    reach = _reach(obs)
+    obs = _walk(run, gait, work, model, data, stop_at)
+    reach, x_end = _reach(obs), stop_at.wait() - REACH_MARGIN_M
     if reach < x_end:  # slower than FIXED_DURATION_FACTOR allowed for
         longer = dataclasses.replace(run, duration_s=run.duration_s * RETRY_MARGIN * x_end / max(reach, 0.05))
         log.warning("%s: the %s run walked %.2f of %.2f m; walking %.0f s", scenario.name, gait, reach, x_end,
                     longer.duration_s)
-        obs = _walk(longer, gait, work, model, data, x_end)
+        obs = _walk(longer, gait, work, model, data, stop_at)
     return obs
 
 
-def with_saving_check(evaluation: Evaluation, scenario: Scenario, obs: Observation, *, on: EmulatorTarget | None,
-                      runs_dir: Path) -> Evaluation:
-    """The evaluation plus the ``adaptive saving`` check of ``[expect] adaptive_saving_min``; on: where the
-    fixed gaits walk (the walk's target's ``compare_on``; None on the rig, where the check cannot run)."""
-    if on is None:
-        demanded = "adaptive_saving" in scenario.expect.demand_on_rig
-        check = Check("adaptive saving", None, ("not run" if demanded else "not applicable on the rig")
-                      + ": the comparison walks the fixed gaits on the emulator, with its ground truth", demanded)
+@dataclass
+class SavingCheck:
+    """The ``adaptive saving`` check of ``[expect] adaptive_saving_min``, an amendment of the adaptive walk
+    (hil.bench.walk.Amendment): the fixed gaits walk beside it on ``on`` (the walk's target's
+    ``compare_on``; None on the rig, where the check cannot run)."""
+
+    on: EmulatorTarget | None
+    _walks: FixedWalks | None = None
+
+    def begin(self, scenario: Scenario, run_dir: Path) -> None:
+        if self.on is not None:
+            self._walks = FixedWalks(scenario, run_dir, self.on.model, self.on.data)
+
+    def abandon(self) -> None:
+        if self._walks is not None:
+            self._walks.abandon()
+
+    def __call__(self, evaluation: Evaluation, scenario: Scenario, obs: Observation, run_dir: Path) -> Evaluation:
+        if self._walks is None:
+            demanded = "adaptive_saving" in scenario.expect.demand_on_rig
+            check = Check("adaptive saving", None, ("not run" if demanded else "not applicable on the rig")
+                          + ": the comparison walks the fixed gaits on the emulator, with its ground truth", demanded)
+        elif evaluation.outcome != "ok":
+            self.abandon()
+            check = Check("adaptive saving", False, f"not compared: the adaptive run stopped early ({evaluation.outcome})")
+        else:
+            try:
+                check = saving_check(self._walks.measure(obs), scenario.expect.adaptive_saving_min)
+            except HilError as exc:
+                check = Check("adaptive saving", False, f"could not compare: {exc}")
         return dataclasses.replace(evaluation, checks=(*evaluation.checks, check))
-    if evaluation.outcome != "ok":
-        check = Check("adaptive saving", False, f"not compared: the adaptive run stopped early ({evaluation.outcome})")
-        return dataclasses.replace(evaluation, checks=(*evaluation.checks, check))
-    try:
-        check = saving_check(compare(scenario, runs_dir=runs_dir, model=on.model, data=on.data, adaptive_obs=obs),
-                             scenario.expect.adaptive_saving_min)
-    except HilError as exc:
-        check = Check("adaptive saving", False, f"could not compare: {exc}")
-    return dataclasses.replace(evaluation, checks=(*evaluation.checks, check))
 
 
 def plot(comparison: Comparison, path: Path) -> Path:

@@ -25,7 +25,7 @@ from typing import Any, Sequence
 from amos.exit_codes import EXIT_INTERRUPTED, EXIT_SKIPPED
 from amos.runtime.cli import add_live_options
 from hil.catalog import resolve
-from hil.campaign.compare import with_saving_check
+from hil.campaign.compare import SavingCheck
 from hil.paths import DATA_ENV, DEFAULT_RUNS
 from hil.offline.triage import report_pictures
 from hil.report.html import KEEP, publish_run
@@ -41,14 +41,11 @@ log = logging.getLogger(__name__)
 
 
 def amendments_for(scenario: Scenario, target: Target = EMULATOR) -> tuple[Amendment, ...]:
-    """The checks a walk of this scenario needs beyond its own: the adaptive saving, if demanded."""
+    """The checks a walk of this scenario needs beyond its own: the adaptive saving, if demanded (its
+    fixed-gait walks go on beside the walk)."""
     if scenario.expect.adaptive_saving_min is None:
         return ()
-
-    def saving(evaluation: Any, sc: Scenario, obs: Any, run_dir: Path) -> Any:
-        return with_saving_check(evaluation, sc, obs, on=target.compare_on, runs_dir=run_dir)
-
-    return (saving,)
+    return (SavingCheck(target.compare_on),)
 
 
 def run_checked(scenario: Scenario | str | Path, *, report: bool = False, keep: str = "all",
