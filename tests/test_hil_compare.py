@@ -205,3 +205,32 @@ def test_fixed_walks_abandoned_with_their_adaptive_walk_stop_and_stand(tmp_path:
         run = read_run(capture)
         assert run.summary["stop_reason"] == "interrupted" and run.steps * 0.0372 < 30.0, (capture, run.steps)
     assert len(list(walks.work.glob("*/capture.mcap"))) == 3
+
+
+def test_a_walk_that_fails_abandons_what_its_amendments_began(tmp_path: Path) -> None:
+    """run_scenario begins each amendment before the walk and abandons it when the walk raises."""
+    from hil.bench.errors import RunnerError
+    from hil.bench.target import EmulatorTarget
+    from hil.bench.walk import run_scenario
+
+    calls: list[str] = []
+
+    class Recording:
+        def begin(self, scenario, run_dir: Path) -> None:
+            calls.append(f"begin {run_dir.is_dir()}")
+
+        def abandon(self) -> None:
+            calls.append("abandon")
+
+        def __call__(self, evaluation, scenario, obs, run_dir):
+            calls.append("call")
+            return evaluation
+
+    class Broken(EmulatorTarget):
+        def walk(self, *args, **kwargs):
+            raise RunnerError("the emulator did not start")
+
+    scenario = parse_scenario(dict(COURSE, name="broken", mode="lockstep"))
+    with pytest.raises(RunnerError, match="did not start"):
+        run_scenario(scenario, Broken(), runs_dir=tmp_path, amendments=(Recording(),))
+    assert calls == ["begin True", "abandon"]

@@ -280,30 +280,3 @@ def test_a_sigkilled_stack_is_reported_with_its_run_folder(emulator, tmp_path: P
     message = str(error)
     assert "was killed by SIGKILL" in message and f"run folder {record.parent}" in message
     assert str(record) in message and "(no output)" not in message
-
-
-def test_stop_stacks_stops_a_stack_waited_for_in_another_thread(emulator, tmp_path: Path) -> None:
-    """What compare's side-by-side walks rely on: a Ctrl-C reaches the main thread only, and
-    stop_stacks makes the other threads' stacks stop and stand (exit 130, interrupted)."""
-    import threading
-
-    from hil.bench.processes import run_stack_process, stop_stacks
-
-    emu = emulator("--no-wire-time")
-    record = tmp_path / "run" / "stack.mcap"
-    record.parent.mkdir()
-    summaries: list[dict] = []
-    thread = threading.Thread(target=lambda: summaries.append(run_stack_process(
-        ["--port", str(emu.link), "--clock", "lockstep", "--duration", "600", "--record", str(record)], timeout=300)))
-    stop_stacks()  # nothing runs yet: nothing to stop
-    thread.start()
-    deadline = time.monotonic() + 60
-    while not record.is_file():
-        assert time.monotonic() < deadline, "the stack did not start"
-        time.sleep(0.1)
-    time.sleep(0.5)
-    stop_stacks()
-    thread.join(60)
-    assert not thread.is_alive()
-    (summary,) = summaries
-    assert summary["exit_code"] == 130 and summary["steps"] < 600 / 0.0372

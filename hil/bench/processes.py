@@ -49,11 +49,6 @@ STACK_STOP_S = 30.0
 UNTIL_POLL_S = 0.1
 
 
-#: The stacks run_stack_process is waiting for, in any thread (stop_stacks stops them).
-_RUNNING: set[subprocess.Popen] = set()
-_RUNNING_GUARD = threading.Lock()
-
-
 def run_tool(cmd: Sequence[str], what: str, timeout: float = 3600) -> subprocess.CompletedProcess:
     log.info("running %s", " ".join(map(str, cmd)))
     proc = subprocess.run(list(map(str, cmd)), capture_output=True, text=True, timeout=timeout,
@@ -161,16 +156,11 @@ def run_stack_process(args: Sequence[str], timeout: float, until: Callable[[], b
     log.info("stack: %s", " ".join(cmd))
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, PARENT_ENV: str(os.getpid())}, preexec_fn=parent_death_preexec())
-    with _RUNNING_GUARD:
-        _RUNNING.add(proc)
     try:
         stdout, stderr = _wait_stack(proc, timeout, until)
     except BaseException:
         _stand_and_reap(proc)
         raise
-    finally:
-        with _RUNNING_GUARD:
-            _RUNNING.discard(proc)
     try:
         return json.loads(stdout)
     except json.JSONDecodeError:
@@ -194,16 +184,6 @@ def _wait_stack(proc: subprocess.Popen, timeout: float, until: Callable[[], bool
             proc.kill()
             proc.communicate()
             raise RunnerError(f"the stack did not finish within {timeout:.0f} s") from None
-
-
-def stop_stacks() -> None:
-    """SIGINT to every stack run_stack_process waits for (each stands; its walk ends as interrupted):
-    for walks in other threads, which a Ctrl-C in the main thread does not reach."""
-    with _RUNNING_GUARD:
-        running = list(_RUNNING)
-    for proc in running:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
 
 
 def _stand_and_reap(proc: subprocess.Popen) -> None:
