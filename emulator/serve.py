@@ -62,15 +62,13 @@ import tty
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from emulator.board import REPLY_LEN, BoardProtocol, Garbage, Junk, ReceivedMotorFrame, SensorRequest
 from emulator.camera import CAMERA_AHEAD_M, CameraView
 from emulator.errors import EmulatorError
 from emulator.faults import FaultInjector, FaultSpec, lockstep_notice, merge, parse_stuck_servo, spec_from_table
 from emulator.sensors import SensorEncoder, SensorReply
 from emulator.truth import TruthWriter, truth_line
-from emulator.wiring import bytes_to_degrees
+from emulator.wiring import degrees_of_ports
 
 if TYPE_CHECKING:
     from emulator.body import Robot
@@ -233,7 +231,7 @@ class BoardServer:
         self.rx_dropped_bytes = 0
         self._drops_logged = 0
         self.stuck: list[str] = []
-        self.command_deg = np.array(robot.state.joint_deg, dtype=np.float64)
+        self.command_deg: list[float] = robot.state.joint_deg.tolist()
         self.disconnected = False
         self._rx_end = 0.0
         self._tx_end = 0.0
@@ -354,7 +352,7 @@ class BoardServer:
 
     def _on_frame(self, frame: ReceivedMotorFrame) -> None:
         self.frames += 1
-        self.command_deg = bytes_to_degrees(frame.ports)
+        self.command_deg = degrees_of_ports(frame.ports)
         self.robot.set_targets(self.command_deg)
         if self.lockstep:
             self._step()

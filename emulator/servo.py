@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,8 @@ class Servos:
         self.velocities: list[float] = [0.0] * len(MOTOR_NAMES)
         self._targets: list[float] = list(self.angles)
         self._stuck = [False] * len(MOTOR_NAMES)
+        #: Each servo's no-load current at its present speed (the speed's part of current_A).
+        self._speed_current = [0.0] * len(MOTOR_NAMES)
 
     @property
     def angle_deg(self) -> np.ndarray:
@@ -76,12 +79,15 @@ class Servos:
         """Which servos are stuck, (19,) bool (a copy)."""
         return np.array(self._stuck)
 
-    def set_targets(self, angles_deg: np.ndarray) -> None:
+    def set_targets(self, angles_deg: np.ndarray | list[float]) -> None:
         """Targets (19,) float degrees, clipped to the joint limits."""
         angles = np.asarray(angles_deg, dtype=np.float64)
-        if angles.shape != (len(MOTOR_NAMES),) or not np.all(np.isfinite(angles)):
+        values = angles.tolist()
+        if angles.shape != (len(MOTOR_NAMES),) or not all(map(math.isfinite, values)):
             raise ValueError(f"servo targets must be 19 finite angles in degrees, got shape {angles.shape}")
-        self._targets = np.clip(angles, LIMITS_DEG[:, 0], LIMITS_DEG[:, 1]).tolist()
+        # np.clip's maximum, then minimum (finite values: a tie is the same float either way).
+        clipped = [a if a > low else low for a, low in zip(values, _LOW)]
+        self._targets = [a if a < high else high for a, high in zip(clipped, _HIGH)]
 
     def stick(self, index: int) -> None:
         """Freeze servo `index` at its present angle."""
@@ -92,7 +98,8 @@ class Servos:
         spec = self.spec
         gain, top, stall, hold = spec.gain_per_s, spec.speed_deg_s, spec.stall_torque_Nm, spec.holding_torque_Nm
         torque = torque_Nm.tolist() if isinstance(torque_Nm, np.ndarray) else torque_Nm
-        velocities, angles = [], []
+        no_load_a = spec.no_load_current_A
+        velocities, angles, speed_a = [], [], []
         for target, angle, t, stuck, low, high in zip(self._targets, self.angles, torque, self._stuck, _LOW, _HIGH):
             wanted = gain * (target - angle)
             # Torque helping the motion does not slow the servo; torque against it does.
@@ -111,10 +118,11 @@ class Servos:
             if stuck:
                 velocity = 0.0
             velocities.append(velocity)
+            speed_a.append(no_load_a * abs(velocity) / top)
             angle = angle + velocity * dt
             angle = angle if angle > low else low
             angles.append(angle if angle < high else high)
-        self.velocities, self.angles = velocities, angles
+        self.velocities, self.angles, self._speed_current = velocities, angles, speed_a
 
     def current_A(self, torque_Nm: np.ndarray | list[float]) -> np.ndarray:
         """Current (19,) float A each servo draws at torque_Nm (19,) and its present speed."""
@@ -123,21 +131,15 @@ class Servos:
     def total_current_A(self, torque_Nm: np.ndarray | list[float]) -> float:
         """The 19 servos' current_A summed as numpy sums 19 float64 values (8 pairwise lanes, then the
         rest), so the total is the same bit for bit as current_A(...).sum()."""
-        a = self._currents(torque_Nm)
-        lanes = [a[j] + a[j + 8] for j in range(8)]
-        total = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
-        for value in a[16:]:
-            total += value
-        return total
+        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16, a17, a18 = \
+            self._currents(torque_Nm)
+        total = (((a0 + a8) + (a1 + a9)) + ((a2 + a10) + (a3 + a11))) \
+            + (((a4 + a12) + (a5 + a13)) + ((a6 + a14) + (a7 + a15)))
+        return ((total + a16) + a17) + a18
 
     def _currents(self, torque_Nm: np.ndarray | list[float]) -> list[float]:
-        spec = self.spec
-        stall, stall_a, no_load_a, top = (spec.stall_torque_Nm, spec.stall_current_A, spec.no_load_current_A,
-                                          spec.speed_deg_s)
+        stall, stall_a = self.spec.stall_torque_Nm, self.spec.stall_current_A
         torque = torque_Nm.tolist() if isinstance(torque_Nm, np.ndarray) else torque_Nm
-        currents = []
-        for t, stuck, v in zip(torque, self._stuck, self.velocities, strict=True):
-            load = abs(t) / stall
-            load = 1.0 if stuck or load > 1.0 else load  # np.minimum's NaN stays NaN
-            currents.append(stall_a * load + no_load_a * abs(v) / top)
-        return currents
+        # load = min(|t| / stall, 1), 1 when stuck (np.minimum's NaN stays NaN), plus the speed's part.
+        return [stall_a * (1.0 if stuck or (load := abs(t) / stall) > 1.0 else load) + speed
+                for t, stuck, speed in zip(torque, self._stuck, self._speed_current, strict=True)]

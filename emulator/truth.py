@@ -71,7 +71,7 @@ _POINT = "[" + _F + "," + _F + "]"
 _NON_FINITE = re.compile(r"\b(nan|inf)\b")
 
 
-def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray, frames: int,
+def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray | Sequence[float], frames: int,
                garbage_bytes: int, rx_dropped_bytes: int, stuck: list[str],
                legs_xz: Sequence[Sequence[tuple[float, float]]], ground_xz: Sequence[tuple[float, float]]) -> str:
     """One truth line (JSON, newline-terminated) from a body state (emulator.body.BodyState).
@@ -81,7 +81,7 @@ def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarr
     """
     scalars = [state.t_s, state.x_m, state.z_m, state.pitch_deg, state.speed_m_s, state.current_A, state.energy_J]
     force, joints = state.foot_force_N.tolist(), state.joint_deg.tolist()
-    command = np.asarray(command_deg).tolist()
+    command = command_deg.tolist() if isinstance(command_deg, np.ndarray) else list(command_deg)
     legs = [v for leg in legs_xz for point in leg for v in point]
     values = (step, *scalars[:5], *force, *("true" if v else "false" for v in state.foot_on_ground.tolist()),
               *scalars[5:], *joints, *command, frames, garbage_bytes, rx_dropped_bytes, *legs)

@@ -54,7 +54,12 @@ def bytes_to_commands(frame_ports: bytes | np.ndarray) -> np.ndarray:
     The sender truncates, so byte p stands for the values in [p, p + 1); the
     board takes the middle, p + 0.5, and clips to the calibrated range.
     """
-    p = positions_of(frame_ports).astype(np.float64) + 0.5
+    return _positions_to_commands(positions_of(frame_ports))
+
+
+def _positions_to_commands(positions: np.ndarray) -> np.ndarray:
+    """Commands from position bytes (..., 19) int64: the middle of each byte's range, clipped."""
+    p = positions.astype(np.float64) + 0.5
     m = 2.0 * (p - BYTE_AT_MINUS) / (BYTE_AT_PLUS - BYTE_AT_MINUS) - 1.0
     return np.clip(m, -1.0, 1.0)
 
@@ -62,6 +67,21 @@ def bytes_to_commands(frame_ports: bytes | np.ndarray) -> np.ndarray:
 def bytes_to_degrees(frame_ports: bytes | np.ndarray) -> np.ndarray:
     """Joint target angles (19,) float64 in degrees from the 32 port bytes of a frame."""
     return command_to_degrees(bytes_to_commands(frame_ports))
+
+
+#: Per motor (MOTOR_NAMES order), its port's index in a frame and the angle of each of the 256 bytes:
+#: bytes_to_degrees of every byte at once (elementwise, so the same floats).
+_DEGREES_OF_BYTE: tuple[tuple[int, tuple[float, ...]], ...] = tuple(
+    (int(port) - 1, tuple(column)) for port, column in zip(
+        PORTS, command_to_degrees(_positions_to_commands(
+            np.repeat(np.arange(256, dtype=np.int64)[:, None], len(MOTOR_NAMES), axis=1))).T.tolist()))
+
+
+def degrees_of_ports(frame_ports: bytes) -> list[float]:
+    """bytes_to_degrees(frame_ports) as a list, from a table: what the board does once per frame."""
+    if len(frame_ports) != N_PORTS:
+        raise ValueError(f"a motor frame carries {N_PORTS} port bytes, got {len(frame_ports)}")
+    return [angles[frame_ports[index]] for index, angles in _DEGREES_OF_BYTE]
 
 
 def commands_to_ports(commands: np.ndarray) -> bytes:
