@@ -181,14 +181,6 @@ def _legs(joint_deg: list[float]) -> list[tuple[float, ...]]:
     return legs
 
 
-def _sum(values: list[float]) -> float:
-    """Sum from the first value on, left to right: numpy's order for six float64 values."""
-    total = values[0]
-    for v in values[1:]:
-        total += v
-    return total
-
-
 class Robot:
     """The AMOS II body walking on a course; see the module docstring."""
 
@@ -219,8 +211,6 @@ class Robot:
         # a step, and no callbacks are set), which were most of the cost.
         self._cp_torso = torso._body
         self._cp_space = self._space._space
-        self._body_xz = np.empty((12, 2))
-        self._rotation = np.empty((2, 2))
 
         self._torque = [0.0] * len(MOTOR_NAMES)
         self._feet = FeetContacts(FOOT_RADIUS_M, TOTAL_MASS_KG * GRAVITY)
@@ -283,22 +273,20 @@ class Robot:
         servos.step(dt, self._torque)
         legs = _legs(servos.angles)
         qdot = [math.radians(v) for v in servos.velocities]
-        # Each foot's velocity relative to the torso (body frame), and the TC sweep's part of it (body x).
-        stroke_b, push = [], []
+        # The feet's offsets from the torso centre, then each foot's velocity relative to the torso
+        # (body frame), as (x, z) pairs in one flat list; and the TC sweep's part of it (body x).
+        xz = [v for leg in legs for v in leg[:2]]
+        push = []
         for (_, _, j00, j01, j02, j11, j12, *_), (tc, ctr, fti) in zip(legs, _LEG_JOINT_TUPLES):
             q0, q1, q2 = qdot[tc], qdot[ctr], qdot[fti]
-            stroke_b.append((j00 * q0 + j02 * q2 + j01 * q1, 0.0 * q0 + j12 * q2 + j11 * q1))
+            xz += (j00 * q0 + j02 * q2 + j01 * q1, 0.0 * q0 + j12 * q2 + j11 * q1)
             push.append(j00 * q0)
         cp, torso = pymunk.cp, self._cp_torso
         angle = cp.cpBodyGetAngle(torso)
         c, s = math.cos(angle), math.sin(angle)
-        # To the world frame: the feet's offsets from the torso centre, and their strokes (numpy's
-        # matmul, whose rounding a Python expression does not repeat, in arrays made once).
-        body_xz, rotation = self._body_xz, self._rotation
-        body_xz[:6] = [leg[:2] for leg in legs]
-        body_xz[6:] = stroke_b
-        rotation[0, 0], rotation[0, 1], rotation[1, 0], rotation[1, 1] = c, s, -s, c
-        world = (body_xz @ rotation).T.tolist()
+        # To the world frame: numpy's matmul of the (12, 2) C-ordered rows by the rotation, whose
+        # rounding (its kernel's FMA) a Python expression does not repeat.
+        world = (np.array(xz).reshape(12, 2) @ np.array(((c, s), (-s, c)))).T.tolist()
         arm_x, arm_z, stroke_x, stroke_z = world[0][:6], world[1][:6], world[0][6:], world[1][6:]
         position, velocity = cp.cpBodyGetPosition(torso), cp.cpBodyGetVelocity(torso)
         x, z, vx0, vz0, w = position.x, position.y, velocity.x, velocity.y, cp.cpBodyGetAngularVelocity(torso)
@@ -309,8 +297,12 @@ class Robot:
         height, model = self._ground.feet_under(px, pz, FOOT_RADIUS_M)
 
         fx, fz, self._load = self._feet.advance(dt, height, model, px, pz, vx, vz, stroke_x, push)
-        cp.cpBodySetForce(torso, (_sum(fx), _sum(fz)))
-        cp.cpBodySetTorque(torso, _sum([ax * f_z - az * f_x for ax, az, f_x, f_z in zip(arm_x, arm_z, fx, fz)]))
+        fx0, fx1, fx2, fx3, fx4, fx5 = fx
+        fz0, fz1, fz2, fz3, fz4, fz5 = fz
+        # Sums left to right: numpy's order for six float64 values.
+        cp.cpBodySetForce(torso, (fx0 + fx1 + fx2 + fx3 + fx4 + fx5, fz0 + fz1 + fz2 + fz3 + fz4 + fz5))
+        t0, t1, t2, t3, t4, t5 = [ax * f_z - az * f_x for ax, az, f_x, f_z in zip(arm_x, arm_z, fx, fz)]
+        cp.cpBodySetTorque(torso, t0 + t1 + t2 + t3 + t4 + t5)
         # The legs hold the feet against the ground forces: torque = Jᵀ · (−F) in the body frame.
         torque = [0.0] * len(MOTOR_NAMES)
         for (_, _, j00, j01, j02, j11, j12, *_), joints, f_x, f_z in zip(legs, _LEG_JOINT_TUPLES, fx, fz):

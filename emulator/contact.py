@@ -72,100 +72,101 @@ class FeetContacts:
 
         Per foot: ground height under it and its ground model's index, foot
         centre px, pz and velocity vx, vz (world, m and m/s), its stroke
-        along x and the TC sweep's part of it (m/s).
+        along x and the TC sweep's part of it (m/s). First each foot's
+        normal contact (touching, normal force, the soil its sweep shears),
+        then the bed, then each foot's tangential force and drag.
         """
-        normal = [self._normal(i, dt, height[i], model[i], px[i], pz[i], vz[i], push[i]) for i in range(6)]
-        self.bed += min(dt / BED_TIME_S, 1.0) * (max(n[2] for n in normal) - self.bed)
-        fx, fz = [0.0] * 6, [0.0] * 6
-        for i, (touching, fn, _) in enumerate(normal):
-            fx[i], fz[i] = self._tangential(i, dt, height[i], model[i], px[i], pz[i], vx[i], vz[i], stroke_x[i],
-                                            touching, fn)
-        return fx, fz, [n[1] for n in normal]
-
-    def _normal(self, i: int, dt: float, height: float, model: int, px: float, pz: float, vz: float,
-                push: float) -> tuple[bool, float, float]:
-        """Whether foot i touches, its normal force and the soil its sweep shears; updates its
-        sink, anchor (on touch-down), shear rate and loosening."""
-        m = _MODELS[model]
-        bottom = pz - self.radius
-        sink = self.sink[i]
-        if not self.in_contact[i] and bottom > height:
-            sink = 0.0  # lifted clear of the soil: the next touch-down makes a new footprint
-        # -- normal contact on the top of the cell, with plastic sinkage --
-        k = _K_SERIES[model]
-        pen = height - sink - bottom
-        bearing = m.bearing_N_m
-        if pen > 0 and math.isfinite(bearing) and sink < m.sink_max_m:
-            give = (k * pen - bearing * sink) / (k + bearing)
-            give = give if give > 0.0 else 0.0
-            room = m.sink_max_m - sink
-            give = give if give < room else room
-            sink += give
-            pen -= give
-        self.sink[i] = sink
-        pad = 0.0
-        if pen > 0:
-            pad = k * pen - FOOT_DAMPING_N_S_M * vz
-            pad = pad if pad > 0.0 else 0.0
-        reach = pen / PLUNGER_M + 1.0
-        reach = reach if reach > 0.0 else 0.0
-        plunger = PLUNGER_N * (reach if reach < 1.0 else 1.0)
-        touching = plunger > 0
-        fn = pad + plunger
-        # -- a loaded foot's sweep shears the soil; the soil responds to its rate over SHEAR_TIME_S --
-        new = touching and not self.in_contact[i]
-        if new:
-            self.anchor_x[i] = px
-        rate = self.shear_rate[i]
-        rate += min(dt / SHEAR_TIME_S, 1.0) * ((abs(push) if pad > 0 else 0.0) - rate)
-        self.shear_rate[i] = rate
-        # Soil sheared past its yield by a fast sweep stays loosened under the footprint until the foot lifts.
-        loose = 0.0 if (not touching or new) else self.loosened[i]
-        sheared = 0.0
-        if touching:
-            excess = rate - m.slip_onset_m_s
-            sheared = m.slip_per_speed_s_m * (excess if excess > 0.0 else 0.0)
-            sheared = sheared if sheared < m.slip_max else m.slip_max
-        self.loosened[i] = loose if loose > sheared else sheared
-        return touching, fn, sheared
-
-    def _tangential(self, i: int, dt: float, height: float, model: int, px: float, pz: float, vx: float,
-                    vz: float, stroke_x: float, touching: bool, fn: float) -> tuple[float, float]:
-        """Foot i's ground force fx, fz: stick–slip to its anchor, then drag; updates anchor, sink, contact."""
-        m = _MODELS[model]
-        # Repeated fast sweeps loosen the bed the robot stands on: every footprint in it starts loosened.
-        bed = self.bed if touching and math.isfinite(m.bearing_N_m) else 0.0
-        loose = self.loosened[i]
-        loose = loose if loose > bed else bed
-        self.loosened[i] = loose
-        slip = loose + m.slip_per_load * fn / self.weight
-        slip = m.slip_max if m.slip_max < slip else slip
-        flow = slip * stroke_x * dt if touching else 0.0
-        anchor = self.anchor_x[i] + flow
-        # Damping acts on the foot's speed over its anchor (the soil under it may be flowing).
-        ft = -ANCHOR_STIFFNESS_N_M * (px - anchor) - ANCHOR_DAMPING_N_S_M * (vx - flow / dt)
-        limit = m.friction * (1.0 - loose) * fn  # loosened soil has lost its shear strength
-        sliding = touching and abs(ft) > limit
-        if touching:
-            ft = ft if ft > -limit else -limit
-            ft = ft if ft < limit else limit
-        else:
-            ft = 0.0
-        moved = px + ft / ANCHOR_STIFFNESS_N_M - anchor if sliding else 0.0
-        if sliding:
-            anchor += moved
-        self.anchor_x[i] = anchor
-        if touching:
-            sink = self.sink[i]
-            dug = sink + m.dig_per_m * (abs(moved) + abs(flow))
-            deepest = m.sink_max_m if m.sink_max_m > sink else sink
-            self.sink[i] = dug if dug < deepest else deepest
-        self.in_contact[i] = touching
-        # -- drag: stems, and soil ploughed by a submerged foot moving forward or up --
-        bottom = pz - self.radius
-        depth = height - bottom
-        plough = m.plough_N_s_m2 * (depth if depth > 0.0 else 0.0)
-        fx = ft - plough * (vx if vx > 0.0 else 0.0)
-        fz = fn - plough * (vz if vz > 0.0 else 0.0)
-        stems = m.drag_N_s_m if bottom - height < m.stem_height_m else 0.0
-        return fx - stems * vx, fz - stems * vz
+        radius, in_contact, anchor_x, sinks, loosened, rates = (
+            self.radius, self.in_contact, self.anchor_x, self.sink, self.loosened, self.shear_rate)
+        shear_gain = min(dt / SHEAR_TIME_S, 1.0)
+        touchings, loads, sheared_most = [], [], 0.0
+        for i, (h, mi, x, z, vzi, pushi) in enumerate(zip(height, model, px, pz, vz, push)):
+            m = _MODELS[mi]
+            bottom = z - radius
+            sink = sinks[i]
+            was_in = in_contact[i]
+            if not was_in and bottom > h:
+                sink = 0.0  # lifted clear of the soil: the next touch-down makes a new footprint
+            # -- normal contact on the top of the cell, with plastic sinkage --
+            k = _K_SERIES[mi]
+            pen = h - sink - bottom
+            bearing = m.bearing_N_m
+            if pen > 0 and math.isfinite(bearing) and sink < m.sink_max_m:
+                give = (k * pen - bearing * sink) / (k + bearing)
+                give = give if give > 0.0 else 0.0
+                room = m.sink_max_m - sink
+                give = give if give < room else room
+                sink += give
+                pen -= give
+            sinks[i] = sink
+            pad = 0.0
+            if pen > 0:
+                pad = k * pen - FOOT_DAMPING_N_S_M * vzi
+                pad = pad if pad > 0.0 else 0.0
+            reach = pen / PLUNGER_M + 1.0
+            reach = reach if reach > 0.0 else 0.0
+            plunger = PLUNGER_N * (reach if reach < 1.0 else 1.0)
+            touching = plunger > 0
+            # -- a loaded foot's sweep shears the soil; the soil responds to its rate over SHEAR_TIME_S --
+            new = touching and not was_in
+            if new:
+                anchor_x[i] = x
+            rate = rates[i]
+            rate += shear_gain * ((abs(pushi) if pad > 0 else 0.0) - rate)
+            rates[i] = rate
+            # Soil sheared past its yield by a fast sweep stays loosened under the footprint until the foot lifts.
+            loose = 0.0 if (not touching or new) else loosened[i]
+            sheared = 0.0
+            if touching:
+                excess = rate - m.slip_onset_m_s
+                sheared = m.slip_per_speed_s_m * (excess if excess > 0.0 else 0.0)
+                sheared = sheared if sheared < m.slip_max else m.slip_max
+            loosened[i] = loose if loose > sheared else sheared
+            touchings.append(touching)
+            loads.append(pad + plunger)
+            if i == 0 or sheared > sheared_most:  # max(): the first of equal values
+                sheared_most = sheared
+        self.bed += min(dt / BED_TIME_S, 1.0) * (sheared_most - self.bed)
+        bed_now, weight = self.bed, self.weight
+        fx, fz = [], []
+        for i, (h, mi, x, z, vxi, vzi, sx, touching, fn) in enumerate(
+                zip(height, model, px, pz, vx, vz, stroke_x, touchings, loads)):
+            m = _MODELS[mi]
+            # Repeated fast sweeps loosen the bed the robot stands on: every footprint in it starts loosened.
+            bed = bed_now if touching and math.isfinite(m.bearing_N_m) else 0.0
+            loose = loosened[i]
+            loose = loose if loose > bed else bed
+            loosened[i] = loose
+            slip = loose + m.slip_per_load * fn / weight
+            slip = m.slip_max if m.slip_max < slip else slip
+            flow = slip * sx * dt if touching else 0.0
+            anchor = anchor_x[i] + flow
+            # Damping acts on the foot's speed over its anchor (the soil under it may be flowing).
+            ft = -ANCHOR_STIFFNESS_N_M * (x - anchor) - ANCHOR_DAMPING_N_S_M * (vxi - flow / dt)
+            limit = m.friction * (1.0 - loose) * fn  # loosened soil has lost its shear strength
+            sliding = touching and abs(ft) > limit
+            if touching:
+                ft = ft if ft > -limit else -limit
+                ft = ft if ft < limit else limit
+            else:
+                ft = 0.0
+            moved = x + ft / ANCHOR_STIFFNESS_N_M - anchor if sliding else 0.0
+            if sliding:
+                anchor += moved
+            anchor_x[i] = anchor
+            if touching:
+                sink = sinks[i]
+                dug = sink + m.dig_per_m * (abs(moved) + abs(flow))
+                deepest = m.sink_max_m if m.sink_max_m > sink else sink
+                sinks[i] = dug if dug < deepest else deepest
+            in_contact[i] = touching
+            # -- drag: stems, and soil ploughed by a submerged foot moving forward or up --
+            bottom = z - radius
+            depth = h - bottom
+            plough = m.plough_N_s_m2 * (depth if depth > 0.0 else 0.0)
+            f_x = ft - plough * (vxi if vxi > 0.0 else 0.0)
+            f_z = fn - plough * (vzi if vzi > 0.0 else 0.0)
+            stems = m.drag_N_s_m if bottom - h < m.stem_height_m else 0.0
+            fx.append(f_x - stems * vxi)
+            fz.append(f_z - stems * vzi)
+        return fx, fz, loads
