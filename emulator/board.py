@@ -160,6 +160,10 @@ class BoardProtocol:
 
     def reply(self, channels: np.ndarray | bytes) -> bytes:
         """The 33 reply bytes for sensor channels 1..32 (shape (32,), values 0..255)."""
+        if isinstance(channels, bytes):
+            if len(channels) != N_CHANNELS:
+                raise BoardProtocolError(f"a reply carries {N_CHANNELS} channels, got shape ({len(channels)},)")
+            return channels + _SYNC_BYTE
         raw = np.asarray(bytearray(channels) if isinstance(channels, bytes) else channels)
         if raw.shape != (N_CHANNELS,):
             raise BoardProtocolError(f"a reply carries {N_CHANNELS} channels, got shape {raw.shape}")

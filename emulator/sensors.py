@@ -11,11 +11,13 @@ Channel bytes are kept in 1..255 so only the sync byte is 0x00.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from emulator.joints import LEG_NAMES
+from emulator.stepnoise import StepNoise
 
 N_CHANNELS = 32
 
@@ -67,19 +69,25 @@ def current_to_byte(current_a: float) -> int:
 
 
 class SensorEncoder:
-    """Turns a `SensorReply` into the 32 channel bytes of a reply."""
+    """Turns a `SensorReply` into the 32 channel bytes of a reply.
+
+    On plain floats (on 32 values numpy's per-call cost was most of the work):
+    the same IEEE operations, so the same bytes; Python's round() is
+    np.rint's round half to even. A non-finite value goes through numpy as
+    before.
+    """
 
     def __init__(self, seed: int = 0) -> None:
         self.seed = seed
-        base = np.full(N_CHANNELS, float(UNCONNECTED_BYTE))
-        noisy = np.zeros(N_CHANNELS, dtype=bool)
+        base = [float(UNCONNECTED_BYTE)] * N_CHANNELS
+        noisy = [False] * N_CHANNELS
         for ch in ULTRASONIC_CHANNELS:
-            base[ch - 1], noisy[ch - 1] = ULTRASONIC_CLEAR, True
+            base[ch - 1], noisy[ch - 1] = float(ULTRASONIC_CLEAR), True
         for ch, rest in IR_CHANNELS.values():
-            base[ch - 1], noisy[ch - 1] = rest, True
+            base[ch - 1], noisy[ch - 1] = float(rest), True
         for ch in LDR_CHANNELS:
-            base[ch - 1], noisy[ch - 1] = LDR_DAYLIGHT, True
-        base[FREE_5V_CHANNEL - 1] = 255
+            base[ch - 1], noisy[ch - 1] = float(LDR_DAYLIGHT), True
+        base[FREE_5V_CHANNEL - 1] = 255.0
         for ch in (INCLINE_X_CHANNEL, INCLINE_Y_CHANNEL, CURRENT_CHANNEL):
             noisy[ch - 1] = True
         for ch, _, _ in FOOT_CHANNELS.values():
@@ -87,25 +95,34 @@ class SensorEncoder:
         self._base = base
         self._noisy = noisy
         self._foot_scaling = tuple((FOOT_CHANNELS[leg][0] - 1, *FOOT_CHANNELS[leg][1:]) for leg in LEG_NAMES)
-        self._prepared: tuple[int, np.ndarray] | None = None
+        self._step_noise = StepNoise(seed)
+        self._prepared: tuple[int, list[int]] | None = None
 
     def prepare(self, step: int) -> None:
         """Draw the noise of `step`'s reply now (e.g. while the host is busy); encode uses it then."""
         self._prepared = (step, self._noise(step))
 
-    def _noise(self, step: int) -> np.ndarray:
-        rng = np.random.default_rng([self.seed, step])
-        return np.where(self._noisy, rng.integers(-1, 2, N_CHANNELS), 0)
+    def _noise(self, step: int) -> list[int]:
+        """-1, 0 or +1 per channel: np.random.default_rng([seed, step]).integers(-1, 2, 32) on the noisy ones."""
+        draws = self._step_noise.integers(step, N_CHANNELS)
+        return [d if noisy else 0 for d, noisy in zip(draws, self._noisy)]
 
     def encode(self, reading: SensorReply) -> np.ndarray:
         """Channel bytes, shape (32,) uint8, channel k at index k − 1."""
+        return np.frombuffer(self.channel_bytes(reading), dtype=np.uint8).copy()
+
+    def channel_bytes(self, reading: SensorReply) -> bytes:
+        """The 32 channel bytes (encode's, as bytes)."""
         raw = self._base.copy()
         force = np.asarray(reading.foot_force_N, dtype=np.float64).tolist()
         for (index, offset, span), f_n in zip(self._foot_scaling, force, strict=True):
             raw[index] = offset + span * min(max(f_n / FOOT_FULL_SCALE_N, 0.0), 1.0)
-        raw[INCLINE_Y_CHANNEL - 1] = 128 + INCLINE_BYTES_PER_DEG * reading.pitch_deg
-        raw[INCLINE_X_CHANNEL - 1] = 128
-        raw[CURRENT_CHANNEL - 1] = current_to_byte(reading.current_A)
+        raw[INCLINE_Y_CHANNEL - 1] = 128 + INCLINE_BYTES_PER_DEG * float(reading.pitch_deg)
+        raw[INCLINE_X_CHANNEL - 1] = 128.0
+        raw[CURRENT_CHANNEL - 1] = float(current_to_byte(reading.current_A))
         prepared = self._prepared
-        raw += prepared[1] if prepared is not None and prepared[0] == reading.step else self._noise(reading.step)
-        return np.minimum(np.maximum(np.rint(raw), 1.0), 255.0).astype(np.uint8)
+        noise = prepared[1] if prepared is not None and prepared[0] == reading.step else self._noise(reading.step)
+        values = [r + n for r, n in zip(raw, noise)]
+        if not math.isfinite(sum(values)):
+            return np.minimum(np.maximum(np.rint(np.array(values)), 1.0), 255.0).astype(np.uint8).tobytes()
+        return bytes([v if v < 255 else 255 for v in [v if v > 1 else 1 for v in map(round, values)]])

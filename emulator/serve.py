@@ -365,7 +365,7 @@ class BoardServer:
             return
         state = self.robot.state
         reading = SensorReply(self.steps, state.foot_force_N, state.current_A, state.pitch_deg)
-        reply = self.faults.corrupt(self.protocol.reply(self.encoder.encode(reading)))
+        reply = self.faults.corrupt(self.protocol.reply(self.encoder.channel_bytes(reading)))
         late_s = self.faults.reply_delay_s()
         done = max(arrival, self._tx_end) + REPLY_LEN * self.byte_s + (0.0 if self.lockstep else late_s)
         self._wait_until(done)
