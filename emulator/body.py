@@ -135,10 +135,14 @@ def leg_kinematics(joint_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def leg_points_world(state: BodyState) -> list[list[tuple[float, float]]]:
     """leg_points of a state in the course frame (x from the start, z up, m): 6 legs × 4 (x, z) points."""
+    return _to_world(state, _leg_points(state.joint_deg))
+
+
+def _to_world(state: BodyState, points: list[tuple[tuple[float, float], ...]]) -> list[list[tuple[float, float]]]:
     pitch = math.radians(state.pitch_deg)
     c, s = math.cos(pitch), math.sin(pitch)
     x, z = state.x_m, state.z_m
-    return [[(x + c * px - s * pz, z + s * px + c * pz) for px, pz in leg] for leg in _leg_points(state.joint_deg)]
+    return [[(x + c * px - s * pz, z + s * px + c * pz) for px, pz in leg] for leg in points]
 
 
 def leg_points(joint_deg: np.ndarray) -> np.ndarray:
@@ -151,7 +155,10 @@ def leg_points(joint_deg: np.ndarray) -> np.ndarray:
 
 
 def _leg_points(joint_deg: np.ndarray) -> list[tuple[tuple[float, float], ...]]:
-    legs = _legs(np.asarray(joint_deg, dtype=np.float64).tolist())
+    return _points_of(_legs(np.asarray(joint_deg, dtype=np.float64).tolist()))
+
+
+def _points_of(legs: list[tuple[float, ...]]) -> list[tuple[tuple[float, float], ...]]:
     return [((hip_x, HIP_Z_M), (leg[7], HIP_Z_M), (leg[8], leg[9]), (leg[0], leg[1])) for hip_x, leg in zip(_HIP_X, legs)]
 
 
@@ -218,6 +225,7 @@ class Robot:
         self._t = 0.0
         self._energy = 0.0
         self._current = IDLE_CURRENT_A
+        self._last_legs: list[tuple[float, ...]] | None = None
         self._history: collections.deque[tuple[float, float]] = collections.deque([(0.0, 0.0)])
         self._state = self._make_state(np.zeros(6), np.zeros(6, dtype=bool))
 
@@ -249,16 +257,23 @@ class Robot:
             force_sum = [f + load for f, load in zip(force_sum, self._load)]
             touch = [k + (load > ON_GROUND_N) for k, load in zip(touch, self._load)]
         self._t += dt
-        x = self._torso.position.x - self._x0
+        position = pymunk.cp.cpBodyGetPosition(self._cp_torso)
+        x = position.x - self._x0
         self._history.append((self._t, x))
         while len(self._history) > 2 and self._t - self._history[1][0] >= SPEED_WINDOW_S:
             self._history.popleft()
-        self._ground.ensure(self._torso.position.x - 1.0, self._torso.position.x + 1.0)
+        self._ground.ensure(position.x - 1.0, position.x + 1.0)
         self._state = self._make_state(np.array(force_sum) / n, np.array(touch) > n // 2)
 
     @property
     def state(self) -> BodyState:
         return self._state
+
+    def leg_points_world(self) -> list[list[tuple[float, float]]]:
+        """leg_points_world(self.state), from the legs of the last substep (the state's joint angles)."""
+        if self._last_legs is None:
+            return leg_points_world(self._state)
+        return _to_world(self._state, _points_of(self._last_legs))
 
     def ground_profile(self, half_width_m: float = DRAWN_GROUND_HALF_WIDTH_M) -> list[tuple[float, float]]:
         """The ground line (x, z) m around the body, x from the course start (see Ground.profile)."""
@@ -271,7 +286,7 @@ class Robot:
     def _substep(self, dt: float) -> None:
         servos = self._servos
         servos.step(dt, self._torque)
-        legs = _legs(servos.angles)
+        legs = self._last_legs = _legs(servos.angles)
         qdot = [math.radians(v) for v in servos.velocities]
         # The feet's offsets from the torso centre, then each foot's velocity relative to the torso
         # (body frame), as (x, z) pairs in one flat list; and the TC sweep's part of it (body x).
@@ -316,16 +331,17 @@ class Robot:
         self._energy += self._current * SUPPLY_V * dt
 
     def _make_state(self, force: np.ndarray, on_ground: np.ndarray) -> BodyState:
-        torso = self._torso
-        x = torso.position.x - self._x0
+        cp, torso = pymunk.cp, self._cp_torso
+        position = cp.cpBodyGetPosition(torso)
+        x = position.x - self._x0
         t0, x0 = self._history[0]
         speed = (x - x0) / (self._t - t0) if self._t > t0 else 0.0
         segment = self.course.terrain_at(x)
         return BodyState(
             t_s=self._t,
             x_m=x,
-            z_m=torso.position.y,
-            pitch_deg=math.degrees(torso.angle),
+            z_m=position.y,
+            pitch_deg=math.degrees(cp.cpBodyGetAngle(torso)),
             speed_m_s=speed,
             foot_force_N=force,
             foot_on_ground=on_ground,

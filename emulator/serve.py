@@ -208,9 +208,6 @@ class BoardServer:
 
     def __init__(self, link: PtyLink, robot: Robot, course: Course, *, period_s: float, lockstep: bool, wire_time: bool,
                  faults: FaultInjector, encoder: SensorEncoder, truth: TruthWriter | None, stop_fd: int) -> None:
-        from emulator.body import leg_points_world
-
-        self._leg_points = leg_points_world
         self.link = link
         self.stop_fd = stop_fd
         self.stopping = False
@@ -386,7 +383,7 @@ class BoardServer:
         if self.truth is not None:
             self.truth.write(truth_line(self.steps, state, self._view.terrain, self.command_deg, self.frames,
                                         self.garbage_bytes, self.rx_dropped_bytes, self.stuck,
-                                        self._leg_points(state), self.robot.ground_profile()))
+                                        self.robot.leg_points_world(), self.robot.ground_profile()))
         if self.faults.disconnect_due(state.t_s):
             self.link.close()
             self.disconnected = True

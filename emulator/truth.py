@@ -38,6 +38,7 @@ Floats carry 6 decimals. A line is formatted from one precompiled template
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -90,10 +91,28 @@ def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarr
         # nan or inf (no key is one of these words): written as Python's json module writes them
         numbers = _NON_FINITE.sub(lambda m: "NaN" if m.group(1) == "nan" else "Infinity", numbers)
     return numbers % {
-        "terrain": json.dumps(state.terrain), "group": json.dumps(state.group),
-        "camera_terrain": json.dumps(camera_terrain), "stuck": json.dumps(list(stuck)),
-        "ground": "[" + ",".join([_POINT % p for p in ground_xz]) + "]",
+        "terrain": _json_text(state.terrain), "group": _json_text(state.group),
+        "camera_terrain": _json_text(camera_terrain), "stuck": _json_list(tuple(stuck)),
+        "ground": _ground_text(tuple(ground_xz)),
     }
+
+
+@functools.lru_cache(maxsize=256)
+def _json_text(text: str) -> str:
+    """A string as JSON (a course has a few terrain names, each line three of them)."""
+    return json.dumps(text)
+
+
+@functools.lru_cache(maxsize=64)
+def _json_list(texts: tuple[str, ...]) -> str:
+    """A list of strings as JSON (the stuck servos change a few times a run)."""
+    return json.dumps(list(texts))
+
+
+@functools.lru_cache(maxsize=64)
+def _ground_text(points: tuple[tuple[float, float], ...]) -> str:
+    """The ground line's points (the same for the dozen steps the robot takes over a cell)."""
+    return "[" + ",".join([_POINT % p for p in points]) + "]"
 
 
 class TruthWriter:
