@@ -3,6 +3,12 @@
 It must not import `amos`: it implements the board side of the protocol itself.
 """
 
-from emulator.version import version as _version
 
-__version__ = _version()  # with its git commit: emulator.version
+def __getattr__(name: str) -> str:
+    """``emulator.__version__`` (emulator.version), looked up when asked: reading the
+    installed distribution's metadata is a visible part of the emulator's start-up."""
+    if name == "__version__":
+        from emulator.version import version
+
+        return version()
+    raise AttributeError(f"module 'emulator' has no attribute {name!r}")

@@ -24,13 +24,16 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from emulator.errors import EmulatorError
 from emulator.textures import class_key, texture
+
+if TYPE_CHECKING:
+    from http.server import BaseHTTPRequestHandler
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +44,8 @@ BLUR_PX_PER_M_S = 40.0
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 JPEG_QUALITY = 90
 _CACHE_SIZE = 64
+#: JPEGs kept by picture_key (a few blur lengths of the last images).
+_JPEG_CACHE_SIZE = 32
 
 
 class CameraError(EmulatorError):
@@ -135,7 +140,7 @@ class CameraRenderer:
         self.image_step_m = image_step_m
         self._lock = threading.Lock()
         self._frames: OrderedDict[tuple[str, int], np.ndarray] = OrderedDict()
-        self._jpeg: tuple[CameraView, bytes] | None = None
+        self._jpegs: OrderedDict[tuple[str, int, int], bytes] = OrderedDict()
 
     def _base(self, terrain: str, position: int) -> np.ndarray:
         import cv2
@@ -161,31 +166,43 @@ class CameraRenderer:
                 self._frames.popitem(last=False)
         return frame
 
+    def picture_key(self, view: CameraView) -> tuple[str, int, int]:
+        """All the picture depends on: the terrain, the image's position in its list, the blur length (px)."""
+        position = int(np.floor(max(view.x_m, 0.0) / self.image_step_m))
+        length = int(round(abs(view.speed_m_s) * BLUR_PX_PER_M_S * self.size[1] / 360))
+        return view.terrain, position, length
+
     def render(self, view: CameraView) -> np.ndarray:
         """The picture, shape (height, width, 3) uint8 BGR."""
+        return self._picture(*self.picture_key(view))
+
+    def _picture(self, terrain: str, position: int, length: int) -> np.ndarray:
         import cv2
 
-        position = int(np.floor(max(view.x_m, 0.0) / self.image_step_m))
-        frame = self._base(view.terrain, position)
-        length = int(round(abs(view.speed_m_s) * BLUR_PX_PER_M_S * self.size[1] / 360))
+        frame = self._base(terrain, position)
         if length >= 2:
             kernel = np.full((length, 1), 1.0 / length, np.float32)
             frame = cv2.filter2D(frame, -1, kernel, borderType=cv2.BORDER_REFLECT)
         return frame
 
     def jpeg(self, view: CameraView) -> bytes:
-        """The picture as JPEG bytes (the last one is kept for an unchanged view)."""
+        """The picture as JPEG bytes, encoded once per picture_key (the walk shows the same picture for
+        many steps: one image per image_step_m, a blur that changes with the speed's pixels)."""
         import cv2
 
+        key = self.picture_key(view)
         with self._lock:
-            if self._jpeg is not None and self._jpeg[0] == view:
-                return self._jpeg[1]
-        ok, buf = cv2.imencode(".jpg", self.render(view), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+            if key in self._jpegs:
+                self._jpegs.move_to_end(key)
+                return self._jpegs[key]
+        ok, buf = cv2.imencode(".jpg", self._picture(*key), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         if not ok:
             raise CameraError("JPEG encoding failed")
         data = buf.tobytes()
         with self._lock:
-            self._jpeg = (view, data)
+            self._jpegs[key] = data
+            while len(self._jpegs) > _JPEG_CACHE_SIZE:
+                self._jpegs.popitem(last=False)
         return data
 
 
@@ -198,6 +215,8 @@ class CameraServer:
             raise CameraError(f"--camera-port {port}: not a TCP port (0 picks a free one)")
         if not 0 < fps <= 120:
             raise CameraError(f"camera fps must be in (0, 120], got {fps}")
+        from http.server import ThreadingHTTPServer  # only with a camera: a visible part of the start-up
+
         self._closing = threading.Event()
         handler = _make_handler(renderer, view, fps, self._closing)
         try:
@@ -226,6 +245,8 @@ class CameraServer:
 
 def _make_handler(renderer: CameraRenderer, view: Callable[[], CameraView], fps: float,
                   closing: threading.Event) -> type[BaseHTTPRequestHandler]:
+    from http.server import BaseHTTPRequestHandler
+
     class Handler(BaseHTTPRequestHandler):
         protocol_version = "HTTP/1.1"
 

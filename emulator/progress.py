@@ -5,8 +5,6 @@ from __future__ import annotations
 import sys
 from typing import IO, Iterable, Iterator, TypeVar
 
-from tqdm import tqdm
-
 T = TypeVar("T")
 _FORMAT = "{desc}: point {n_fmt} of {total_fmt} [{elapsed} elapsed, {remaining} left]"
 
@@ -18,6 +16,8 @@ def progress(items: Iterable[T], what: str, stream: IO[str] | None = None) -> It
     if not _is_terminal(stream):
         yield from items
         return
+    from tqdm import tqdm  # only on a terminal: its import is a visible part of every emulator's start-up
+
     bar = tqdm(items, desc=what, total=len(items), file=stream, bar_format=_FORMAT, leave=False, mininterval=0)
     try:
         yield from bar

@@ -503,14 +503,14 @@ def _main(args: argparse.Namespace) -> int:
 
 def _make_renderer(args: argparse.Namespace, terrains: set[str]) -> CameraRenderer | None:
     """The camera's renderer, or None without --camera-port (camera options are checked anyway)."""
-    import cv2
-
     from emulator.camera import CameraRenderer, FolderImages, TextureImages, parse_image_range
 
     image_range = parse_image_range(args.image_range)
     size = _camera_size(args.camera_size)
     if args.camera_port is None:
         return None
+    import cv2
+
     cv2.setNumThreads(1)  # the machine is shared; one picture at a time is plenty
     if args.images is not None:
         source = FolderImages(args.images, image_range)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from emulator.camera import (
+    JPEG_QUALITY,
     CameraError,
     CameraRenderer,
     CameraServer,
@@ -136,3 +137,18 @@ def test_http_snapshot_and_mjpeg_stream(renderer):
             urllib.request.urlopen(f"http://127.0.0.1:{server.port}/nothing", timeout=5)
     finally:
         server.close()
+
+
+def test_a_snapshot_is_the_encoded_picture_and_only_the_picture_key_changes_it():
+    """JPEGs are kept per picture_key: views that differ only in what the picture ignores (the
+    step, x within one image, speed within one blur pixel) get the same bytes, which are the
+    encoding of render(view); a view with another image or blur gets other bytes."""
+    renderer = CameraRenderer(TextureImages(seed=0), image_step_m=0.25)
+    first = view(x=1.01, speed=0.1, step=3)
+    same = view(x=1.2, speed=0.101, step=40)
+    assert renderer.picture_key(first) == renderer.picture_key(same)
+    data = renderer.jpeg(first)
+    ok, fresh = cv2.imencode(".jpg", renderer.render(same), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    assert ok and renderer.jpeg(same) == data == fresh.tobytes()
+    assert renderer.jpeg(view(x=1.3, speed=0.1)) != data  # the next image
+    assert renderer.jpeg(view(x=1.01, speed=0.2)) != data  # more blur
