@@ -113,6 +113,8 @@ class Ground:
         self._cell_model: list[int] = []
         self._cp_space = space._space
         self._hit = pymunk.ffi.new("cpSegmentQueryInfo *")
+        # The filter as chipmunk's struct, made once: cffi converts a ShapeFilter tuple on every call.
+        self._only_ground = pymunk.ffi.new("cpShapeFilter *", tuple(_ONLY_GROUND))[0]
 
     def model_at(self, x_m: float) -> GroundModel:
         return GROUND_MODELS[self._course.terrain_at(x_m).group]
@@ -149,12 +151,13 @@ class Ground:
         (pymunk.cp): Space.segment_query_first's, without its per-call result
         objects, which were most of the cost.
         """
-        query, space, hit, cells, first = (pymunk.cp.cpSpaceSegmentQueryFirst, self._cp_space, self._hit,
-                                           self._cell_model, self._first_cell)
+        query, space, hit, cells, first, only_ground = (pymunk.cp.cpSpaceSegmentQueryFirst, self._cp_space,
+                                                        self._hit, self._cell_model, self._first_cell,
+                                                        self._only_ground)
         last = len(cells) - 1
         heights, models = [], []
         for x, z in zip(x_m, z_m):
-            if query(space, (x, z + CAST_M), (x, z - CAST_M), radius_m, _ONLY_GROUND, hit):
+            if query(space, (x, z + CAST_M), (x, z - CAST_M), radius_m, only_ground, hit):
                 heights.append(z + CAST_M * (1.0 - 2.0 * hit.alpha) - radius_m - SEGMENT_RADIUS_M)
             else:
                 heights.append(-math.inf)
