@@ -226,6 +226,7 @@ class Robot:
         self._energy = 0.0
         self._current = IDLE_CURRENT_A
         self._last_legs: list[tuple[float, ...]] | None = None
+        self._profile: tuple[list[tuple[float, float]], list[tuple[float, float]]] | None = None
         self._history: collections.deque[tuple[float, float]] = collections.deque([(0.0, 0.0)])
         self._state = self._make_state(np.zeros(6), np.zeros(6, dtype=bool))
 
@@ -276,10 +277,13 @@ class Robot:
         return _to_world(self._state, _points_of(self._last_legs))
 
     def ground_profile(self, half_width_m: float = DRAWN_GROUND_HALF_WIDTH_M) -> list[tuple[float, float]]:
-        """The ground line (x, z) m around the body, x from the course start (see Ground.profile)."""
+        """The ground line (x, z) m around the body, x from the course start (see Ground.profile; do
+        not change the list)."""
         x = self._state.x_m
-        return [(gx - self._x0, gz) for gx, gz in
-                self._ground.profile(x + self._x0 - half_width_m, x + self._x0 + half_width_m)]
+        corners = self._ground.profile(x + self._x0 - half_width_m, x + self._x0 + half_width_m)
+        if self._profile is None or self._profile[0] is not corners:  # the ground's kept answer: the same line
+            self._profile = (corners, [(gx - self._x0, gz) for gx, gz in corners])
+        return self._profile[1]
 
     # -- physics ----------------------------------------------------------
 

@@ -113,6 +113,7 @@ class Ground:
         self._cell_model: list[int] = []
         self._cp_space = space._space
         self._hit = pymunk.ffi.new("cpSegmentQueryInfo *")
+        self._profile: tuple[tuple[int, int], list[tuple[float, float]]] | None = None
         # The filter as chipmunk's struct, made once: cffi converts a ShapeFilter tuple on every call.
         self._only_ground = pymunk.ffi.new("cpShapeFilter *", tuple(_ONLY_GROUND))[0]
 
@@ -167,14 +168,19 @@ class Ground:
 
     def profile(self, x_min: float, x_max: float) -> list[tuple[float, float]]:
         """The ground line's corners (x, z) m from the last cell centre at or before x_min to the
-        first at or after x_max: the centres where its slope changes (flat runs merged)."""
+        first at or after x_max: the centres where its slope changes (flat runs merged). The last
+        answer is kept (do not change the list)."""
         first, last = math.floor(x_min / CELL_M - 0.5), math.ceil(x_max / CELL_M - 0.5)
+        if self._profile is not None and self._profile[0] == (first, last):
+            return self._profile[1]  # cells never change: the same corners while the window spans the same cells
         points = []
         for cell in range(first, last + 1):
             chunk, i = divmod(cell, _CELLS_PER_CHUNK)
             points.append(((cell + 0.5) * CELL_M, self._cell_heights(chunk)[i]))
         inner = [p for a, p, b in zip(points, points[1:], points[2:]) if not a[1] == p[1] == b[1]]
-        return [points[0], *inner, points[-1]] if len(points) > 1 else points
+        corners = [points[0], *inner, points[-1]] if len(points) > 1 else points
+        self._profile = ((first, last), corners)
+        return corners
 
     def ensure(self, x_min: float, x_max: float) -> None:
         """Build every chunk overlapping [x_min, x_max]."""
