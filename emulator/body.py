@@ -218,6 +218,10 @@ class Robot:
         # a step, and no callbacks are set), which were most of the cost.
         self._cp_torso = torso._body
         self._cp_space = self._space._space
+        # The substep's matmul: one buffer for the 12 rows (feet, strokes) and the rotation, and the product.
+        self._matmul_in = np.empty(28)
+        self._rows, self._rotation = self._matmul_in[:24].reshape(12, 2), self._matmul_in[24:].reshape(2, 2)
+        self._world = np.empty((12, 2))
 
         self._torque = [0.0] * len(MOTOR_NAMES)
         self._feet = FeetContacts(FOOT_RADIUS_M, TOTAL_MASS_KG * GRAVITY)
@@ -304,8 +308,10 @@ class Robot:
         angle = cp.cpBodyGetAngle(torso)
         c, s = math.cos(angle), math.sin(angle)
         # To the world frame: numpy's matmul of the (12, 2) C-ordered rows by the rotation, whose
-        # rounding (its kernel's FMA) a Python expression does not repeat.
-        world = (np.array(xz).reshape(12, 2) @ np.array(((c, s), (-s, c)))).T.tolist()
+        # rounding (its kernel's FMA) a Python expression does not repeat; into arrays made once.
+        self._matmul_in[:] = xz + [c, s, -s, c]
+        np.matmul(self._rows, self._rotation, out=self._world)
+        world = self._world.T.tolist()
         arm_x, arm_z, stroke_x, stroke_z = world[0][:6], world[1][:6], world[0][6:], world[1][6:]
         position, velocity = cp.cpBodyGetPosition(torso), cp.cpBodyGetVelocity(torso)
         x, z, vx0, vz0, w = position.x, position.y, velocity.x, velocity.y, cp.cpBodyGetAngularVelocity(torso)

@@ -98,22 +98,23 @@ class Servos:
         spec = self.spec
         gain, top, stall, hold = spec.gain_per_s, spec.speed_deg_s, spec.stall_torque_Nm, spec.holding_torque_Nm
         torque = torque_Nm.tolist() if isinstance(torque_Nm, np.ndarray) else torque_Nm
-        no_load_a = spec.no_load_current_A
+        no_load_a, backdrive_per_nm = spec.no_load_current_A, spec.backdrive_deg_s_per_Nm
         velocities, angles, speed_a = [], [], []
         for target, angle, t, stuck, low, high in zip(self._targets, self.angles, torque, self._stuck, _LOW, _HIGH):
             wanted = gain * (target - angle)
             # Torque helping the motion does not slow the servo; torque against it does.
             sign_t = (t > 0) - (t < 0)
-            against = abs(t) if (wanted > 0) - (wanted < 0) == sign_t else 0.0
+            size = abs(t)
+            against = size if (wanted > 0) - (wanted < 0) == sign_t else 0.0
             share = 1.0 - against / stall
             share = share if share > 0.05 else 0.05
             limit = top * (share if share < 1.0 else 1.0)
             velocity = wanted if wanted > -limit else -limit
             velocity = velocity if velocity < limit else limit
             # A load beyond the holding torque turns the joint the load's way.
-            overload = abs(t) - hold
+            overload = size - hold
             if overload > 0:
-                backdrive = spec.backdrive_deg_s_per_Nm * overload
+                backdrive = backdrive_per_nm * overload
                 velocity = -float(sign_t) * (backdrive if backdrive < top else top)
             if stuck:
                 velocity = 0.0
