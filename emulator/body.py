@@ -297,19 +297,19 @@ class Robot:
         legs = self._last_legs = _legs(servos.angles)
         qdot = [math.radians(v) for v in servos.velocities]
         # The feet's offsets from the torso centre, then each foot's velocity relative to the torso
-        # (body frame), as (x, z) pairs in one flat list; and the TC sweep's part of it (body x).
-        xz = [v for leg in legs for v in leg[:2]]
-        push = []
-        for (_, _, j00, j01, j02, j11, j12, *_), (tc, ctr, fti) in zip(legs, _LEG_JOINT_TUPLES):
+        # (body frame), as (x, z) pairs in flat lists; and the TC sweep's part of it (body x).
+        feet, strokes, push = [], [], []
+        for (x_b, z_b, j00, j01, j02, j11, j12, _, _, _), (tc, ctr, fti) in zip(legs, _LEG_JOINT_TUPLES):
             q0, q1, q2 = qdot[tc], qdot[ctr], qdot[fti]
-            xz += (j00 * q0 + j02 * q2 + j01 * q1, 0.0 * q0 + j12 * q2 + j11 * q1)
+            feet += (x_b, z_b)
+            strokes += (j00 * q0 + j02 * q2 + j01 * q1, 0.0 * q0 + j12 * q2 + j11 * q1)
             push.append(j00 * q0)
         cp, torso = pymunk.cp, self._cp_torso
         angle = cp.cpBodyGetAngle(torso)
         c, s = math.cos(angle), math.sin(angle)
         # To the world frame: numpy's matmul of the (12, 2) C-ordered rows by the rotation, whose
         # rounding (its kernel's FMA) a Python expression does not repeat; into arrays made once.
-        self._matmul_in[:] = xz + [c, s, -s, c]
+        self._matmul_in[:] = feet + strokes + [c, s, -s, c]
         np.matmul(self._rows, self._rotation, out=self._world)
         world = self._world.T.tolist()
         arm_x, arm_z, stroke_x, stroke_z = world[0][:6], world[1][:6], world[0][6:], world[1][6:]
@@ -330,7 +330,7 @@ class Robot:
         cp.cpBodySetTorque(torso, t0 + t1 + t2 + t3 + t4 + t5)
         # The legs hold the feet against the ground forces: torque = Jᵀ · (−F) in the body frame.
         torque = [0.0] * len(MOTOR_NAMES)
-        for (_, _, j00, j01, j02, j11, j12, *_), joints, f_x, f_z in zip(legs, _LEG_JOINT_TUPLES, fx, fz):
+        for (_, _, j00, j01, j02, j11, j12, _, _, _), joints, f_x, f_z in zip(legs, _LEG_JOINT_TUPLES, fx, fz):
             b0, b1 = -(c * f_x + s * f_z), -(-s * f_x + c * f_z)
             torque[joints[0]], torque[joints[1]], torque[joints[2]] = (
                 j00 * b0 + 0.0 * b1, j01 * b0 + j11 * b1, j02 * b0 + j12 * b1)
