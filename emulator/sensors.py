@@ -96,11 +96,21 @@ class SensorEncoder:
         self._noisy = noisy
         self._foot_scaling = tuple((FOOT_CHANNELS[leg][0] - 1, *FOOT_CHANNELS[leg][1:]) for leg in LEG_NAMES)
         self._step_noise = StepNoise(seed)
-        self._prepared: tuple[int, list[int]] | None = None
+        #: The noise of the last two steps drawn, oldest first.
+        self._drawn: dict[int, list[int]] = {}
 
     def prepare(self, step: int) -> None:
-        """Draw the noise of `step`'s reply now (e.g. while the host is busy); encode uses it then."""
-        self._prepared = (step, self._noise(step))
+        """Draw the noise of `step`'s reply now (e.g. while the host is busy); encode uses it then.
+        A step's noise is drawn once, however often it is prepared or encoded."""
+        self._noise_of(step)
+
+    def _noise_of(self, step: int) -> list[int]:
+        noise = self._drawn.get(step)
+        if noise is None:
+            noise = self._drawn[step] = self._noise(step)
+            if len(self._drawn) > 2:
+                del self._drawn[next(iter(self._drawn))]
+        return noise
 
     def _noise(self, step: int) -> list[int]:
         """-1, 0 or +1 per channel: np.random.default_rng([seed, step]).integers(-1, 2, 32) on the noisy ones."""
@@ -120,9 +130,7 @@ class SensorEncoder:
         raw[INCLINE_Y_CHANNEL - 1] = 128 + INCLINE_BYTES_PER_DEG * float(reading.pitch_deg)
         raw[INCLINE_X_CHANNEL - 1] = 128.0
         raw[CURRENT_CHANNEL - 1] = float(current_to_byte(reading.current_A))
-        prepared = self._prepared
-        noise = prepared[1] if prepared is not None and prepared[0] == reading.step else self._noise(reading.step)
-        values = [r + n for r, n in zip(raw, noise)]
+        values = [r + n for r, n in zip(raw, self._noise_of(reading.step))]
         if not math.isfinite(sum(values)):
             return np.minimum(np.maximum(np.rint(np.array(values)), 1.0), 255.0).astype(np.uint8).tobytes()
         return bytes([v if v < 255 else 255 for v in [v if v > 1 else 1 for v in map(round, values)]])

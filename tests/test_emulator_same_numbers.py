@@ -47,3 +47,23 @@ def test_a_frame_s_angles_from_the_table_are_bytes_to_degrees_bit_for_bit():
 def test_a_short_frame_is_refused():
     with pytest.raises(ValueError, match="32 port bytes"):
         degrees_of_ports(bytes(31))
+
+
+def test_a_reply_is_the_same_prepared_or_not_and_each_step_s_noise_is_drawn_once(monkeypatch):
+    from emulator.sensors import SensorEncoder, SensorReply
+
+    def reading(step):
+        return SensorReply(step, np.array([0.5, 3.0, 0.0, 1.2, 2.9, 0.1]), 2.5, 1.7)
+
+    plain = [SensorEncoder(5).channel_bytes(reading(step)) for step in range(1, 6)]
+    encoder, drawn = SensorEncoder(5), []
+    integers = StepNoise.integers
+    monkeypatch.setattr(StepNoise, "integers", lambda self, step, n: drawn.append(step) or integers(self, step, n))
+    encoder.prepare(1)
+    replies = []
+    for step in range(1, 6):  # as the lockstep board calls it: after the frame, the reply, after the request
+        encoder.prepare(step + 1)
+        replies.append(encoder.channel_bytes(reading(step)))
+        encoder.prepare(step + 1)
+    assert replies == plain
+    assert drawn == list(range(1, 7))
