@@ -40,6 +40,7 @@ REPLY_LEN = N_CHANNELS + 1
 #: sent its request as a 100-byte buffer, of which only the first 2 mean anything.
 MAX_REQUEST_JUNK = 100 - REQUEST_LEN
 _SYNC_BYTE = bytes([SYNC])
+_REQUEST_BYTES = bytes([SENSOR_START, SYNC])
 
 
 class BoardProtocolError(EmulatorError):
@@ -108,6 +109,10 @@ class BoardProtocol:
 
     def receive_data(self, data: bytes) -> list[Event]:
         """Feed bytes from the host; return the events they complete, in order."""
+        if not self._buf and not self._junk_left:
+            alone = self._alone(data)
+            if alone is not None:
+                return alone
         buf = self._buf
         buf += data
         events: list[Event] = []
@@ -157,6 +162,19 @@ class BoardProtocol:
         del buf[:i]
         self._offset += i
         return events
+
+    def _alone(self, data: bytes) -> list[Event] | None:
+        """With nothing buffered and no junk to skip, data that is exactly one request or one
+        well-formed frame (what a host sends in one write): the loop's events and state, without
+        the loop; else None."""
+        if data == _REQUEST_BYTES:
+            self._offset += REQUEST_LEN
+            self._junk_left = MAX_REQUEST_JUNK
+            return [SensorRequest(self._offset)]
+        if len(data) == MOTOR_FRAME_LEN and data[0] == MOTOR_START and data.find(_SYNC_BYTE, 1) == N_PORTS + 1:
+            self._offset += MOTOR_FRAME_LEN
+            return [ReceivedMotorFrame(bytes(data[1:-1]), self._offset)]
+        return None
 
     def reply(self, channels: np.ndarray | bytes) -> bytes:
         """The 33 reply bytes for sensor channels 1..32 (shape (32,), values 0..255)."""

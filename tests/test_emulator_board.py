@@ -308,3 +308,32 @@ def test_any_state_encodes_to_a_valid_reply(force, current, pitch, step):
     channels = SensorEncoder(seed=2).encode(_reading(force, current, pitch, step))
     reply = BoardProtocol().reply(channels)
     assert len(reply) == 33 and reply.index(0) == 32  # the sync byte is the only zero
+
+
+@settings(max_examples=300, deadline=None)
+@given(chunks=st.lists(st.one_of(st.just("frame"), st.just("request"), st.just("idle"), st.binary(max_size=40),
+                                 st.integers(0, 33)), max_size=16))
+def test_a_lone_frame_or_request_parses_as_the_general_path_parses_it(chunks):
+    """receive_data's shortcut for a write that is exactly one message (BoardProtocol._alone) gives
+    the events and state of the byte loop, whatever came before (partial frames, junk, garbage)."""
+    good = frame(neutral_ports())
+    fast, slow = BoardProtocol(), BoardProtocol()
+    slow._alone = lambda data: None  # this one always takes the byte loop
+    for chunk in chunks:
+        if chunk == "idle":
+            fast.line_idle()
+            slow.line_idle()
+            continue
+        data = good if chunk == "frame" else REQUEST if chunk == "request" else (
+            good[:chunk] if isinstance(chunk, int) else chunk)
+        assert fast.receive_data(data) == slow.receive_data(data)
+        assert (fast.bytes_received, fast.skipping_junk) == (slow.bytes_received, slow.skipping_junk)
+
+
+def test_the_shortcut_is_taken_for_a_lone_frame_and_a_lone_request():
+    """The comparison above must compare two paths: the shortcut answers these writes itself."""
+    proto = BoardProtocol()
+    assert proto._alone(frame(neutral_ports())) == [ReceivedMotorFrame(neutral_ports(), 34)]
+    proto.line_idle()
+    assert proto._alone(REQUEST) == [SensorRequest(36)]
+    assert proto._alone(frame(neutral_ports())[:-1] + b"\x05") is None
