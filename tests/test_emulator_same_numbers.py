@@ -38,7 +38,8 @@ def test_a_frame_s_angles_from_the_table_are_bytes_to_degrees_bit_for_bit():
     rng = np.random.default_rng(2)
     for _ in range(3000):
         ports = rng.integers(0, 256, 32, dtype=np.uint8).tobytes()
-        assert np.array_equal(np.array(degrees_of_ports(ports)).view(np.uint64), bytes_to_degrees(ports).view(np.uint64))
+        table = np.array(degrees_of_ports(ports))
+        assert np.array_equal(table.view(np.uint64), bytes_to_degrees(ports).view(np.uint64))
     ports = bytes(range(1, 33))
     shifted = bytes([ports[0] + 1]) + ports[1:]
     assert degrees_of_ports(shifted) != bytes_to_degrees(ports).tolist()
