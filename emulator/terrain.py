@@ -108,6 +108,8 @@ class Ground:
         self._course = course
         self._seed = seed
         self._chunks: set[int] = set()
+        #: (lo, hi) when the built chunks are exactly lo..hi.
+        self._span: tuple[int, int] | None = None
         self._heights: dict[int, list[float]] = {}
         self._first_cell = 0
         self._cell_model: list[int] = []
@@ -184,12 +186,16 @@ class Ground:
 
     def ensure(self, x_min: float, x_max: float) -> None:
         """Build every chunk overlapping [x_min, x_max]."""
-        new = [c for c in range(math.floor(x_min), math.floor(x_max) + 1) if c not in self._chunks]
+        first, last = math.floor(x_min), math.floor(x_max)
+        if self._span is not None and self._span[0] <= first and last <= self._span[1]:
+            return  # inside the run of chunks already built (every step but one a metre)
+        new = [c for c in range(first, last + 1) if c not in self._chunks]
         for chunk in new:
             self._build(chunk)
             self._chunks.add(chunk)
         if new:
             lo, hi = min(self._chunks), max(self._chunks)
+            self._span = (lo, hi) if len(self._chunks) == hi - lo + 1 else None
             self._first_cell = lo * _CELLS_PER_CHUNK
             xs = (np.arange((hi - lo + 1) * _CELLS_PER_CHUNK) + self._first_cell + 0.5) * CELL_M
             self._cell_model = [self._model_index(x) for x in xs.tolist()]
