@@ -135,10 +135,14 @@ def leg_kinematics(joint_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def leg_points_world(state: BodyState) -> list[list[tuple[float, float]]]:
     """leg_points of a state in the course frame (x from the start, z up, m): 6 legs × 4 (x, z) points."""
+    return _to_world(state, _leg_points(state.joint_deg))
+
+
+def _to_world(state: BodyState, points: list[tuple[tuple[float, float], ...]]) -> list[list[tuple[float, float]]]:
     pitch = math.radians(state.pitch_deg)
     c, s = math.cos(pitch), math.sin(pitch)
     x, z = state.x_m, state.z_m
-    return [[(x + c * px - s * pz, z + s * px + c * pz) for px, pz in leg] for leg in _leg_points(state.joint_deg)]
+    return [[(x + c * px - s * pz, z + s * px + c * pz) for px, pz in leg] for leg in points]
 
 
 def leg_points(joint_deg: np.ndarray) -> np.ndarray:
@@ -151,7 +155,10 @@ def leg_points(joint_deg: np.ndarray) -> np.ndarray:
 
 
 def _leg_points(joint_deg: np.ndarray) -> list[tuple[tuple[float, float], ...]]:
-    legs = _legs(np.asarray(joint_deg, dtype=np.float64).tolist())
+    return _points_of(_legs(np.asarray(joint_deg, dtype=np.float64).tolist()))
+
+
+def _points_of(legs: list[tuple[float, ...]]) -> list[tuple[tuple[float, float], ...]]:
     return [((hip_x, HIP_Z_M), (leg[7], HIP_Z_M), (leg[8], leg[9]), (leg[0], leg[1])) for hip_x, leg in zip(_HIP_X, legs)]
 
 
@@ -179,14 +186,6 @@ def _legs(joint_deg: list[float]) -> list[tuple[float, ...]]:
                      r * ca, sa * h, -sa * (-TIBIA_M * st), -(-FEMUR_M * ce - TIBIA_M * ct), -(TIBIA_M * ct),
                      hip_x + COXA_M * sa, hip_x + knee_r * sa, HIP_Z_M + FEMUR_M * se))
     return legs
-
-
-def _sum(values: list[float]) -> float:
-    """Sum from the first value on, left to right: numpy's order for six float64 values."""
-    total = values[0]
-    for v in values[1:]:
-        total += v
-    return total
 
 
 class Robot:
@@ -219,8 +218,10 @@ class Robot:
         # a step, and no callbacks are set), which were most of the cost.
         self._cp_torso = torso._body
         self._cp_space = self._space._space
-        self._body_xz = np.empty((12, 2))
-        self._rotation = np.empty((2, 2))
+        # The substep's matmul: one buffer for the 12 rows (feet, strokes) and the rotation, and the product.
+        self._matmul_in = np.empty(28)
+        self._rows, self._rotation = self._matmul_in[:24].reshape(12, 2), self._matmul_in[24:].reshape(2, 2)
+        self._world = np.empty((12, 2))
 
         self._torque = [0.0] * len(MOTOR_NAMES)
         self._feet = FeetContacts(FOOT_RADIUS_M, TOTAL_MASS_KG * GRAVITY)
@@ -228,6 +229,8 @@ class Robot:
         self._t = 0.0
         self._energy = 0.0
         self._current = IDLE_CURRENT_A
+        self._last_legs: list[tuple[float, ...]] | None = None
+        self._profile: tuple[list[tuple[float, float]], list[tuple[float, float]]] | None = None
         self._history: collections.deque[tuple[float, float]] = collections.deque([(0.0, 0.0)])
         self._state = self._make_state(np.zeros(6), np.zeros(6, dtype=bool))
 
@@ -259,46 +262,56 @@ class Robot:
             force_sum = [f + load for f, load in zip(force_sum, self._load)]
             touch = [k + (load > ON_GROUND_N) for k, load in zip(touch, self._load)]
         self._t += dt
-        x = self._torso.position.x - self._x0
+        position = pymunk.cp.cpBodyGetPosition(self._cp_torso)
+        x = position.x - self._x0
         self._history.append((self._t, x))
         while len(self._history) > 2 and self._t - self._history[1][0] >= SPEED_WINDOW_S:
             self._history.popleft()
-        self._ground.ensure(self._torso.position.x - 1.0, self._torso.position.x + 1.0)
+        self._ground.ensure(position.x - 1.0, position.x + 1.0)
         self._state = self._make_state(np.array(force_sum) / n, np.array(touch) > n // 2)
 
     @property
     def state(self) -> BodyState:
         return self._state
 
+    def leg_points_world(self) -> list[list[tuple[float, float]]]:
+        """leg_points_world(self.state), from the legs of the last substep (the state's joint angles)."""
+        if self._last_legs is None:
+            return leg_points_world(self._state)
+        return _to_world(self._state, _points_of(self._last_legs))
+
     def ground_profile(self, half_width_m: float = DRAWN_GROUND_HALF_WIDTH_M) -> list[tuple[float, float]]:
-        """The ground line (x, z) m around the body, x from the course start (see Ground.profile)."""
+        """The ground line (x, z) m around the body, x from the course start (see Ground.profile; do
+        not change the list)."""
         x = self._state.x_m
-        return [(gx - self._x0, gz) for gx, gz in
-                self._ground.profile(x + self._x0 - half_width_m, x + self._x0 + half_width_m)]
+        corners = self._ground.profile(x + self._x0 - half_width_m, x + self._x0 + half_width_m)
+        if self._profile is None or self._profile[0] is not corners:  # the ground's kept answer: the same line
+            self._profile = (corners, [(gx - self._x0, gz) for gx, gz in corners])
+        return self._profile[1]
 
     # -- physics ----------------------------------------------------------
 
     def _substep(self, dt: float) -> None:
         servos = self._servos
         servos.step(dt, self._torque)
-        legs = _legs(servos.angles)
+        legs = self._last_legs = _legs(servos.angles)
         qdot = [math.radians(v) for v in servos.velocities]
-        # Each foot's velocity relative to the torso (body frame), and the TC sweep's part of it (body x).
-        stroke_b, push = [], []
-        for (_, _, j00, j01, j02, j11, j12, *_), (tc, ctr, fti) in zip(legs, _LEG_JOINT_TUPLES):
+        # The feet's offsets from the torso centre, then each foot's velocity relative to the torso
+        # (body frame), as (x, z) pairs in flat lists; and the TC sweep's part of it (body x).
+        feet, strokes, push = [], [], []
+        for (x_b, z_b, j00, j01, j02, j11, j12, _, _, _), (tc, ctr, fti) in zip(legs, _LEG_JOINT_TUPLES):
             q0, q1, q2 = qdot[tc], qdot[ctr], qdot[fti]
-            stroke_b.append((j00 * q0 + j02 * q2 + j01 * q1, 0.0 * q0 + j12 * q2 + j11 * q1))
+            feet += (x_b, z_b)
+            strokes += (j00 * q0 + j02 * q2 + j01 * q1, 0.0 * q0 + j12 * q2 + j11 * q1)
             push.append(j00 * q0)
         cp, torso = pymunk.cp, self._cp_torso
         angle = cp.cpBodyGetAngle(torso)
         c, s = math.cos(angle), math.sin(angle)
-        # To the world frame: the feet's offsets from the torso centre, and their strokes (numpy's
-        # matmul, whose rounding a Python expression does not repeat, in arrays made once).
-        body_xz, rotation = self._body_xz, self._rotation
-        body_xz[:6] = [leg[:2] for leg in legs]
-        body_xz[6:] = stroke_b
-        rotation[0, 0], rotation[0, 1], rotation[1, 0], rotation[1, 1] = c, s, -s, c
-        world = (body_xz @ rotation).T.tolist()
+        # To the world frame: numpy's matmul of the (12, 2) C-ordered rows by the rotation, whose
+        # rounding (its kernel's FMA) a Python expression does not repeat; into arrays made once.
+        self._matmul_in[:] = feet + strokes + [c, s, -s, c]
+        np.matmul(self._rows, self._rotation, out=self._world)
+        world = self._world.T.tolist()
         arm_x, arm_z, stroke_x, stroke_z = world[0][:6], world[1][:6], world[0][6:], world[1][6:]
         position, velocity = cp.cpBodyGetPosition(torso), cp.cpBodyGetVelocity(torso)
         x, z, vx0, vz0, w = position.x, position.y, velocity.x, velocity.y, cp.cpBodyGetAngularVelocity(torso)
@@ -309,11 +322,15 @@ class Robot:
         height, model = self._ground.feet_under(px, pz, FOOT_RADIUS_M)
 
         fx, fz, self._load = self._feet.advance(dt, height, model, px, pz, vx, vz, stroke_x, push)
-        cp.cpBodySetForce(torso, (_sum(fx), _sum(fz)))
-        cp.cpBodySetTorque(torso, _sum([ax * f_z - az * f_x for ax, az, f_x, f_z in zip(arm_x, arm_z, fx, fz)]))
+        fx0, fx1, fx2, fx3, fx4, fx5 = fx
+        fz0, fz1, fz2, fz3, fz4, fz5 = fz
+        # Sums left to right: numpy's order for six float64 values.
+        cp.cpBodySetForce(torso, (fx0 + fx1 + fx2 + fx3 + fx4 + fx5, fz0 + fz1 + fz2 + fz3 + fz4 + fz5))
+        t0, t1, t2, t3, t4, t5 = [ax * f_z - az * f_x for ax, az, f_x, f_z in zip(arm_x, arm_z, fx, fz)]
+        cp.cpBodySetTorque(torso, t0 + t1 + t2 + t3 + t4 + t5)
         # The legs hold the feet against the ground forces: torque = Jᵀ · (−F) in the body frame.
         torque = [0.0] * len(MOTOR_NAMES)
-        for (_, _, j00, j01, j02, j11, j12, *_), joints, f_x, f_z in zip(legs, _LEG_JOINT_TUPLES, fx, fz):
+        for (_, _, j00, j01, j02, j11, j12, _, _, _), joints, f_x, f_z in zip(legs, _LEG_JOINT_TUPLES, fx, fz):
             b0, b1 = -(c * f_x + s * f_z), -(-s * f_x + c * f_z)
             torque[joints[0]], torque[joints[1]], torque[joints[2]] = (
                 j00 * b0 + 0.0 * b1, j01 * b0 + j11 * b1, j02 * b0 + j12 * b1)
@@ -324,16 +341,17 @@ class Robot:
         self._energy += self._current * SUPPLY_V * dt
 
     def _make_state(self, force: np.ndarray, on_ground: np.ndarray) -> BodyState:
-        torso = self._torso
-        x = torso.position.x - self._x0
+        cp, torso = pymunk.cp, self._cp_torso
+        position = cp.cpBodyGetPosition(torso)
+        x = position.x - self._x0
         t0, x0 = self._history[0]
         speed = (x - x0) / (self._t - t0) if self._t > t0 else 0.0
         segment = self.course.terrain_at(x)
         return BodyState(
             t_s=self._t,
             x_m=x,
-            z_m=torso.position.y,
-            pitch_deg=math.degrees(torso.angle),
+            z_m=position.y,
+            pitch_deg=math.degrees(cp.cpBodyGetAngle(torso)),
             speed_m_s=speed,
             foot_force_N=force,
             foot_on_ground=on_ground,

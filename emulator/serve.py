@@ -62,15 +62,13 @@ import tty
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from emulator.board import REPLY_LEN, BoardProtocol, Garbage, Junk, ReceivedMotorFrame, SensorRequest
 from emulator.camera import CAMERA_AHEAD_M, CameraView
 from emulator.errors import EmulatorError
 from emulator.faults import FaultInjector, FaultSpec, lockstep_notice, merge, parse_stuck_servo, spec_from_table
 from emulator.sensors import SensorEncoder, SensorReply
 from emulator.truth import TruthWriter, truth_line
-from emulator.wiring import bytes_to_degrees
+from emulator.wiring import degrees_of_ports
 
 if TYPE_CHECKING:
     from emulator.body import Robot
@@ -210,9 +208,6 @@ class BoardServer:
 
     def __init__(self, link: PtyLink, robot: Robot, course: Course, *, period_s: float, lockstep: bool, wire_time: bool,
                  faults: FaultInjector, encoder: SensorEncoder, truth: TruthWriter | None, stop_fd: int) -> None:
-        from emulator.body import leg_points_world
-
-        self._leg_points = leg_points_world
         self.link = link
         self.stop_fd = stop_fd
         self.stopping = False
@@ -233,7 +228,7 @@ class BoardServer:
         self.rx_dropped_bytes = 0
         self._drops_logged = 0
         self.stuck: list[str] = []
-        self.command_deg = np.array(robot.state.joint_deg, dtype=np.float64)
+        self.command_deg: list[float] = robot.state.joint_deg.tolist()
         self.disconnected = False
         self._rx_end = 0.0
         self._tx_end = 0.0
@@ -354,7 +349,7 @@ class BoardServer:
 
     def _on_frame(self, frame: ReceivedMotorFrame) -> None:
         self.frames += 1
-        self.command_deg = bytes_to_degrees(frame.ports)
+        self.command_deg = degrees_of_ports(frame.ports)
         self.robot.set_targets(self.command_deg)
         if self.lockstep:
             self._step()
@@ -367,7 +362,7 @@ class BoardServer:
             return
         state = self.robot.state
         reading = SensorReply(self.steps, state.foot_force_N, state.current_A, state.pitch_deg)
-        reply = self.faults.corrupt(self.protocol.reply(self.encoder.encode(reading)))
+        reply = self.faults.corrupt(self.protocol.reply(self.encoder.channel_bytes(reading)))
         late_s = self.faults.reply_delay_s()
         done = max(arrival, self._tx_end) + REPLY_LEN * self.byte_s + (0.0 if self.lockstep else late_s)
         self._wait_until(done)
@@ -388,7 +383,7 @@ class BoardServer:
         if self.truth is not None:
             self.truth.write(truth_line(self.steps, state, self._view.terrain, self.command_deg, self.frames,
                                         self.garbage_bytes, self.rx_dropped_bytes, self.stuck,
-                                        self._leg_points(state), self.robot.ground_profile()))
+                                        self.robot.leg_points_world(), self.robot.ground_profile()))
         if self.faults.disconnect_due(state.t_s):
             self.link.close()
             self.disconnected = True
@@ -508,14 +503,14 @@ def _main(args: argparse.Namespace) -> int:
 
 def _make_renderer(args: argparse.Namespace, terrains: set[str]) -> CameraRenderer | None:
     """The camera's renderer, or None without --camera-port (camera options are checked anyway)."""
-    import cv2
-
     from emulator.camera import CameraRenderer, FolderImages, TextureImages, parse_image_range
 
     image_range = parse_image_range(args.image_range)
     size = _camera_size(args.camera_size)
     if args.camera_port is None:
         return None
+    import cv2
+
     cv2.setNumThreads(1)  # the machine is shared; one picture at a time is plenty
     if args.images is not None:
         source = FolderImages(args.images, image_range)

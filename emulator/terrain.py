@@ -108,11 +108,16 @@ class Ground:
         self._course = course
         self._seed = seed
         self._chunks: set[int] = set()
+        #: (lo, hi) when the built chunks are exactly lo..hi.
+        self._span: tuple[int, int] | None = None
         self._heights: dict[int, list[float]] = {}
         self._first_cell = 0
         self._cell_model: list[int] = []
         self._cp_space = space._space
         self._hit = pymunk.ffi.new("cpSegmentQueryInfo *")
+        self._profile: tuple[tuple[int, int], list[tuple[float, float]]] | None = None
+        # The filter as chipmunk's struct, made once: cffi converts a ShapeFilter tuple on every call.
+        self._only_ground = pymunk.ffi.new("cpShapeFilter *", tuple(_ONLY_GROUND))[0]
 
     def model_at(self, x_m: float) -> GroundModel:
         return GROUND_MODELS[self._course.terrain_at(x_m).group]
@@ -149,12 +154,13 @@ class Ground:
         (pymunk.cp): Space.segment_query_first's, without its per-call result
         objects, which were most of the cost.
         """
-        query, space, hit, cells, first = (pymunk.cp.cpSpaceSegmentQueryFirst, self._cp_space, self._hit,
-                                           self._cell_model, self._first_cell)
+        query, space, hit, cells, first, only_ground = (pymunk.cp.cpSpaceSegmentQueryFirst, self._cp_space,
+                                                        self._hit, self._cell_model, self._first_cell,
+                                                        self._only_ground)
         last = len(cells) - 1
         heights, models = [], []
         for x, z in zip(x_m, z_m):
-            if query(space, (x, z + CAST_M), (x, z - CAST_M), radius_m, _ONLY_GROUND, hit):
+            if query(space, (x, z + CAST_M), (x, z - CAST_M), radius_m, only_ground, hit):
                 heights.append(z + CAST_M * (1.0 - 2.0 * hit.alpha) - radius_m - SEGMENT_RADIUS_M)
             else:
                 heights.append(-math.inf)
@@ -164,23 +170,32 @@ class Ground:
 
     def profile(self, x_min: float, x_max: float) -> list[tuple[float, float]]:
         """The ground line's corners (x, z) m from the last cell centre at or before x_min to the
-        first at or after x_max: the centres where its slope changes (flat runs merged)."""
+        first at or after x_max: the centres where its slope changes (flat runs merged). The last
+        answer is kept (do not change the list)."""
         first, last = math.floor(x_min / CELL_M - 0.5), math.ceil(x_max / CELL_M - 0.5)
+        if self._profile is not None and self._profile[0] == (first, last):
+            return self._profile[1]  # cells never change: the same corners while the window spans the same cells
         points = []
         for cell in range(first, last + 1):
             chunk, i = divmod(cell, _CELLS_PER_CHUNK)
             points.append(((cell + 0.5) * CELL_M, self._cell_heights(chunk)[i]))
         inner = [p for a, p, b in zip(points, points[1:], points[2:]) if not a[1] == p[1] == b[1]]
-        return [points[0], *inner, points[-1]] if len(points) > 1 else points
+        corners = [points[0], *inner, points[-1]] if len(points) > 1 else points
+        self._profile = ((first, last), corners)
+        return corners
 
     def ensure(self, x_min: float, x_max: float) -> None:
         """Build every chunk overlapping [x_min, x_max]."""
-        new = [c for c in range(math.floor(x_min), math.floor(x_max) + 1) if c not in self._chunks]
+        first, last = math.floor(x_min), math.floor(x_max)
+        if self._span is not None and self._span[0] <= first and last <= self._span[1]:
+            return  # inside the run of chunks already built (every step but one a metre)
+        new = [c for c in range(first, last + 1) if c not in self._chunks]
         for chunk in new:
             self._build(chunk)
             self._chunks.add(chunk)
         if new:
             lo, hi = min(self._chunks), max(self._chunks)
+            self._span = (lo, hi) if len(self._chunks) == hi - lo + 1 else None
             self._first_cell = lo * _CELLS_PER_CHUNK
             xs = (np.arange((hi - lo + 1) * _CELLS_PER_CHUNK) + self._first_cell + 0.5) * CELL_M
             self._cell_model = [self._model_index(x) for x in xs.tolist()]

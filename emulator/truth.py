@@ -38,6 +38,7 @@ Floats carry 6 decimals. A line is formatted from one precompiled template
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -71,7 +72,7 @@ _POINT = "[" + _F + "," + _F + "]"
 _NON_FINITE = re.compile(r"\b(nan|inf)\b")
 
 
-def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray, frames: int,
+def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarray | Sequence[float], frames: int,
                garbage_bytes: int, rx_dropped_bytes: int, stuck: list[str],
                legs_xz: Sequence[Sequence[tuple[float, float]]], ground_xz: Sequence[tuple[float, float]]) -> str:
     """One truth line (JSON, newline-terminated) from a body state (emulator.body.BodyState).
@@ -81,7 +82,7 @@ def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarr
     """
     scalars = [state.t_s, state.x_m, state.z_m, state.pitch_deg, state.speed_m_s, state.current_A, state.energy_J]
     force, joints = state.foot_force_N.tolist(), state.joint_deg.tolist()
-    command = np.asarray(command_deg).tolist()
+    command = command_deg.tolist() if isinstance(command_deg, np.ndarray) else list(command_deg)
     legs = [v for leg in legs_xz for point in leg for v in point]
     values = (step, *scalars[:5], *force, *("true" if v else "false" for v in state.foot_on_ground.tolist()),
               *scalars[5:], *joints, *command, frames, garbage_bytes, rx_dropped_bytes, *legs)
@@ -90,10 +91,28 @@ def truth_line(step: int, state: Any, camera_terrain: str, command_deg: np.ndarr
         # nan or inf (no key is one of these words): written as Python's json module writes them
         numbers = _NON_FINITE.sub(lambda m: "NaN" if m.group(1) == "nan" else "Infinity", numbers)
     return numbers % {
-        "terrain": json.dumps(state.terrain), "group": json.dumps(state.group),
-        "camera_terrain": json.dumps(camera_terrain), "stuck": json.dumps(list(stuck)),
-        "ground": "[" + ",".join([_POINT % p for p in ground_xz]) + "]",
+        "terrain": _json_text(state.terrain), "group": _json_text(state.group),
+        "camera_terrain": _json_text(camera_terrain), "stuck": _json_list(tuple(stuck)),
+        "ground": _ground_text(tuple(ground_xz)),
     }
+
+
+@functools.lru_cache(maxsize=256)
+def _json_text(text: str) -> str:
+    """A string as JSON (a course has a few terrain names, each line three of them)."""
+    return json.dumps(text)
+
+
+@functools.lru_cache(maxsize=64)
+def _json_list(texts: tuple[str, ...]) -> str:
+    """A list of strings as JSON (the stuck servos change a few times a run)."""
+    return json.dumps(list(texts))
+
+
+@functools.lru_cache(maxsize=64)
+def _ground_text(points: tuple[tuple[float, float], ...]) -> str:
+    """The ground line's points (the same for the dozen steps the robot takes over a cell)."""
+    return "[" + ",".join([_POINT % p for p in points]) + "]"
 
 
 class TruthWriter:
