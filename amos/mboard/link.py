@@ -142,7 +142,10 @@ class MBoardLink:
 
     def write_motors(self, commands: np.ndarray) -> None:
         """Send one motor frame for 19 commands (motor order, float64 (19,))."""
-        frame = encode_motors(commands)
+        self._write_frame(encode_motors(commands))
+
+    def _write_frame(self, frame: bytes) -> None:
+        """Write one encoded motor frame, with the write pauses around it."""
         if self._write_pause_s:
             time.sleep(self._write_pause_s)
         self._write(frame)
@@ -152,30 +155,33 @@ class MBoardLink:
 
     def read_sensors(self) -> SensorReading:
         """Request and return one sensor reply, re-requesting on a wrong sync byte."""
-        return self._request_sensors(b"")
+        self._request()
+        return self.receive()
 
     def exchange(self, commands: np.ndarray) -> SensorReading:
-        """One control step: write the motor frame, then read the sensors.
+        """One control step: ``send`` the motor frame and the sensor request, then ``receive`` the reply."""
+        self.send(commands)
+        return self.receive()
 
-        Without write pauses the frame and the first sensor request go out in
-        one write: the same bytes on the line, one system call (and one wake-up
-        of the board's reader) fewer.
+    def send(self, commands: np.ndarray) -> None:
+        """Write one step's motor frame and its sensor request; ``receive`` reads the reply.
+
+        Without write pauses the frame and the request go out in one write:
+        the same bytes on the line, one system call (and one wake-up of the
+        board's reader) fewer. Between ``send`` and ``receive`` the caller may
+        work while the board answers (a lockstep emulator computes its step).
         """
+        frame = encode_motors(commands)
         if self._write_pause_s:
-            self.write_motors(commands)
-            return self.read_sensors()
-        return self._request_sensors(encode_motors(commands))
+            self._write_frame(frame)
+            frame = b""
+        self._request(frame)
 
-    def _request_sensors(self, frame: bytes) -> SensorReading:
-        """read_sensors, with ``frame`` (a motor frame, or nothing) written just before the first request."""
-        for _ in range(self._max_rerequests + 1):
-            self._discard_input()
-            self._decoder.reset()
-            self._write(frame + SENSOR_REQUEST)
-            if frame:
-                self._frames_sent += 1
-                frame = b""
-            self._requests += 1
+    def receive(self) -> SensorReading:
+        """The reply to the request just written (``send``), re-requesting on a wrong sync byte."""
+        for attempt in range(self._max_rerequests + 1):
+            if attempt:
+                self._request()
             reading = self._await_reply()
             if reading is not None:
                 self._replies += 1
@@ -186,6 +192,15 @@ class MBoardLink:
             f"no reply with a valid sync byte from {self.port} after "
             f"{self._max_rerequests + 1} requests: check the baud rate (57600) and wiring"
         )
+
+    def _request(self, frame: bytes = b"") -> None:
+        """Empty the input and the decoder, then write ``frame`` (a motor frame, or nothing) and a request."""
+        self._discard_input()
+        self._decoder.reset()
+        self._write(frame + SENSOR_REQUEST)
+        if frame:
+            self._frames_sent += 1
+        self._requests += 1
 
     def close(self) -> None:
         """Close the port; later calls raise LinkClosed. Safe to call twice."""

@@ -39,7 +39,7 @@ from amos.capture import CaptureError, CaptureLogHandler, CommandsRecord, Neuron
 from amos.capture.records import (COMMANDS_TOPIC, DECISION_TOPIC, ERRORS_TOPIC, NEURONS_TOPIC, SENSORS_TOPIC,
                                   SUMMARY_TOPIC)
 from amos.capture.live import LiveView, parse_live_address
-from amos.control import CONTROL_PERIOD_S, Controller
+from amos.control import CONTROL_PERIOD_S, ControlOutput, Controller
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
 from amos.mboard import MBoardError, MBoardLink
 from amos.runtime.classifier import Classifier, ProcessClassifier, VisionWorker
@@ -154,26 +154,42 @@ def pending_stop(parts: RunParts, step: int, n_steps: int | None) -> Stop | None
     return None
 
 
-def control_step(parts: RunParts, step: int) -> Stop | None:
-    """One step: wait for its start, vision, controller, one exchange, all recorded."""
+def control_step(parts: RunParts, step: int, ahead: ControlOutput | None = None,
+                 meanwhile: Callable[[int], ControlOutput | None] | None = None) -> tuple[Stop | None, ControlOutput | None]:
+    """Step ``step``: wait for its start, vision, its output (``ahead`` if computed already), send, reply, recorded.
+
+    ``meanwhile(step + 1)`` runs between the motor frame and its reply, while
+    the board answers; what it returns (the next step's output, or None) is
+    returned with the stop, if any. It must not record or send anything.
+    """
     parts.clock.wait_for_step(step)
-    parts.rec.at(step, parts.clock.log_time_ns(step))
-    parts.vision.poll(step, parts.stop)
-    parts.controller.c = parts.selector.c
-    out = parts.controller.step()
     rec = parts.rec
+    rec.at(step, parts.clock.log_time_ns(step))
+    parts.vision.poll(step, parts.stop)
+    out = ahead if ahead is not None else _output(parts)
     if rec.recording:  # no messages built for nobody; records are encoded as they are (amos.capture.encode_message)
         rec.write(NEURONS_TOPIC, NeuronsRecord.of(step, out))
         rec.write(COMMANDS_TOPIC, CommandsRecord.of(step, out))
     try:
-        reading = parts.link.exchange(out.commands)
+        parts.link.send(out.commands)
     except MBoardError as exc:
-        return _link_failed(parts, step, exc)
+        return _link_failed(parts, step, exc), None
+    following = meanwhile(step + 1) if meanwhile is not None else None
+    try:
+        reading = parts.link.receive()
+    except MBoardError as exc:
+        return _link_failed(parts, step, exc), following
     parts.watchdog.ok()
     rec.flush_bytes()
     if rec.recording:
         rec.write(SENSORS_TOPIC, SensorsRecord.of(step, reading))
-    return None
+    return None, following
+
+
+def _output(parts: RunParts) -> ControlOutput:
+    """The controller's next step with the selector's current c."""
+    parts.controller.c = parts.selector.c
+    return parts.controller.step()
 
 
 def _link_failed(parts: RunParts, step: int, exc: MBoardError) -> Stop | None:
@@ -206,14 +222,21 @@ def run_loop(parts: RunParts, tuning: LoopTuning) -> tuple[Stop, int]:
         | {"step": 0},
         parts.clock.log_time_ns(0),
     )
-    step = 0
+    step, ahead = 0, None
     with collector_out_of_loop(tuning) as idle:
+
+        def meanwhile(following: int) -> ControlOutput | None:
+            """While the board answers: the collector's turn, and the next step's output if nothing can change it."""
+            idle(following)
+            if (n_steps is not None and following >= n_steps) or parts.stop.is_set():
+                return None
+            return _output(parts) if parts.vision.keeps_gait(following) else None
+
         while (stop := pending_stop(parts, step, n_steps)) is None:
-            stop = control_step(parts, step)
+            stop, ahead = control_step(parts, step, ahead, meanwhile)
             step += 1
             if stop is not None:
                 break
-            idle(step)
     return stop, step
 
 

@@ -70,9 +70,26 @@ class VisionFeed:
         self.tally = VisionTally(time.perf_counter())
         self._inflight: deque[int] = deque()  # lockstep: steps of the frames whose results are not applied yet
         self._held: dict[int, VisionResult] = {}  # their results in so far, by step
+        self._gave_up = False  # lockstep: a request was given up on, its result is taken whenever it comes
 
     def keeping(self) -> str:
         return f"keeping gait {self.selector.gait} (c={self.selector.c:g})"
+
+    def keeps_gait(self, step: int) -> bool:
+        """True if ``poll(step)`` cannot change the selector's c, so step ``step``'s output can be computed now.
+
+        Lockstep: no result is due by ``step`` (with ``latency_steps`` 0 a
+        frame step's own result is) and no request was ever given up on (its
+        result is taken whenever it comes). Real time: never while there is a
+        worker, as each result is taken at the first step after it is ready.
+        """
+        if self.worker is None:
+            return True
+        if not self.lockstep or self._gave_up:
+            return False
+        if self.latency_steps == 0 and step % self.frame_every == 0:
+            return False
+        return not self._inflight or self._inflight[0] + self.latency_steps > step
 
     def poll(self, step: int, stop: threading.Event) -> None:
         """Take what is ready (lockstep: ask for this step's frame, apply the results due now)."""
@@ -121,6 +138,7 @@ class VisionFeed:
     def _give_up(self) -> None:
         """No answer within the timeout: no more requests until one comes; what is in is applied now."""
         self.tally.pending = True
+        self._gave_up = True
         self._inflight.clear()
         for due in sorted(self._held):
             self.take(self._held.pop(due))
