@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import cv2
@@ -151,6 +152,40 @@ def test_silent_classifier_is_reported_and_the_legs_keep_walking(trained, pty_bo
     assert summary.classifications == 0 and summary.c == 0.19
     assert "no classification" in summary.vision_problem
     assert any("classifier silent" in w for w in summary.warnings)
+
+
+class Late:
+    """A real classifier whose every answer comes ``delay_s`` late (slower than the loop waits)."""
+
+    def __init__(self, model, delay_s: float) -> None:
+        self.model, self.delay_s = model, delay_s
+
+    def classify(self, frame):
+        time.sleep(self.delay_s)
+        return self.model.classify(frame)
+
+
+def test_a_result_given_up_on_switches_the_gait_at_the_step_it_is_taken(trained, pty_board, tmp_path):
+    # Each result comes 0.3 s after its frame, the loop waits 0.05 s for it (paced at real time, a
+    # frame every 3 steps), so each is given up on and taken at whatever step it comes: that step's
+    # commands must already use the new c (the loop computes a step's output ahead only when no
+    # result can be taken before it).
+    model, sure = trained
+    folder = _folder(tmp_path, sure["gravel"][:6])
+    capture = tmp_path / "late.mcap"
+    summary = run_stack(
+        RunConfig(port=pty_board.path, camera=str(folder), clock="lockstep", pace=1.0, frame_every=3,
+                  duration_s=1.5, hysteresis_frames=1, classifier_timeout_s=0.05, record=capture),
+        classifier=Late(model, 0.3),
+    )
+    assert summary.exit_code == EXIT_OK and summary.classifications >= 1
+    assert summary.group == "rough" and "no classification" in summary.vision_problem
+    cap = read_capture(capture)
+    decisions = [m.message for m in cap.topic("/gait/decision")]
+    assert [d["group"] for d in decisions[1:]] == ["rough"]
+    switch = decisions[1]["step"]
+    cs = [m.message["c"] for m in cap.topic("/control/commands")]
+    assert cs[:switch] == [0.19] * switch and cs[switch:] == [0.06] * (len(cs) - switch)
 
 
 @pytest.mark.realtime  # wall clock: a loaded host cannot promise it (pyproject: left out by default)
