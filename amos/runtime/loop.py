@@ -4,11 +4,27 @@
 clock and returns a ``RunSummary``. Each step: take the vision results that
 are ready (lockstep: ask for a frame every k steps, apply each frame's result
 L steps after it, waiting for it then if need be), let the
-selector switch the gait, step the controller, exchange one motor frame and
-one sensor reply with the board, record it all.
+selector switch the gait, step the controller, send one motor frame (with
+its sensor request), and while the board answers compute the next step's
+output if nothing can change it; then read the sensor reply. All recorded.
 
-The loop is ``control_step(parts, step)`` over ``RunParts``, the run's
-opened pieces; the step number is the only thing the loop itself carries.
+Computing ahead: the controller never reads the replies (only the watchdog
+and the capture do), so step k + 1's output may be computed between step k's
+frame and its reply, which in lockstep is while the emulator computes step
+k: that much less of each step waits on the other process. It is computed
+ahead only if step k + 1's vision cannot change c (``VisionFeed.keeps_gait``:
+in lockstep no result is due then); the frame request of step k + 1 still
+comes after reply k, as the emulator's picture is its state when it is
+taken. Nothing of step k + 1 is recorded or sent before reply k is in and no
+stop was found; a stop then (link failures, the stop flag, the capture)
+drops the output computed ahead. Real time has the same loop: with a camera
+a result ready before step k + 1 starts is applied at that step, so nothing
+is computed ahead (the step waits for its deadline anyway); without one the
+output is computed in the reply's line time instead of after the deadline.
+
+The loop is ``control_step(parts, step, ahead, meanwhile)`` over
+``RunParts``, the run's opened pieces; the step number and the output
+computed ahead are all the loop itself carries.
 
 Stops: the duration is reached (exit 0); ``stop`` is set, e.g. by a signal
 (128 + its number, 130 for SIGINT); the link fails — a closed port at once,
