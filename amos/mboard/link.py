@@ -4,6 +4,8 @@ Opens whatever the user names — ``/dev/ttyUSB0``, a pty path, or a pyserial
 URL (``loop://``, ``socket://host:port``) — at 57600 8N1. Not thread-safe: one
 control loop owns a link.
 
+One step is ``send`` (the motor frame and the sensor request in one write)
+then ``receive`` (``exchange`` does both); the caller may work in between.
 Reading a reply: empty the input (stale bytes are dropped and counted), send
 the request, feed what arrives to a ReplyDecoder until it yields a reply. If
 the sync byte was wrong the decoder realigns on the bytes that keep coming; if
