@@ -4,11 +4,27 @@
 clock and returns a ``RunSummary``. Each step: take the vision results that
 are ready (lockstep: ask for a frame every k steps, apply each frame's result
 L steps after it, waiting for it then if need be), let the
-selector switch the gait, step the controller, exchange one motor frame and
-one sensor reply with the board, record it all.
+selector switch the gait, step the controller, send one motor frame (with
+its sensor request), and while the board answers compute the next step's
+output if nothing can change it; then read the sensor reply. All recorded.
 
-The loop is ``control_step(parts, step)`` over ``RunParts``, the run's
-opened pieces; the step number is the only thing the loop itself carries.
+Computing ahead: the controller never reads the replies (only the watchdog
+and the capture do), so step k + 1's output may be computed between step k's
+frame and its reply, which in lockstep is while the emulator computes step
+k: that much less of each step waits on the other process. It is computed
+ahead only if step k + 1's vision cannot change c (``VisionFeed.keeps_gait``:
+in lockstep no result is due then); the frame request of step k + 1 still
+comes after reply k, as the emulator's picture is its state when it is
+taken. Nothing of step k + 1 is recorded or sent before reply k is in and no
+stop was found; a stop then (link failures, the stop flag, the capture)
+drops the output computed ahead. Real time has the same loop: with a camera
+a result ready before step k + 1 starts is applied at that step, so nothing
+is computed ahead (the step waits for its deadline anyway); without one the
+output is computed in the reply's line time instead of after the deadline.
+
+The loop is ``control_step(parts, step, ahead, meanwhile)`` over
+``RunParts``, the run's opened pieces; the step number and the output
+computed ahead are all the loop itself carries.
 
 Stops: the duration is reached (exit 0); ``stop`` is set, e.g. by a signal
 (128 + its number, 130 for SIGINT); the link fails — a closed port at once,
@@ -39,7 +55,7 @@ from amos.capture import CaptureError, CaptureLogHandler, CommandsRecord, Neuron
 from amos.capture.records import (COMMANDS_TOPIC, DECISION_TOPIC, ERRORS_TOPIC, NEURONS_TOPIC, SENSORS_TOPIC,
                                   SUMMARY_TOPIC)
 from amos.capture.live import LiveView, parse_live_address
-from amos.control import CONTROL_PERIOD_S, Controller
+from amos.control import CONTROL_PERIOD_S, ControlOutput, Controller
 from amos.gait import GaitDecision, GaitSelector, load_gait_table
 from amos.mboard import MBoardError, MBoardLink
 from amos.runtime.classifier import Classifier, ProcessClassifier, VisionWorker
@@ -154,26 +170,42 @@ def pending_stop(parts: RunParts, step: int, n_steps: int | None) -> Stop | None
     return None
 
 
-def control_step(parts: RunParts, step: int) -> Stop | None:
-    """One step: wait for its start, vision, controller, one exchange, all recorded."""
+def control_step(parts: RunParts, step: int, ahead: ControlOutput | None = None,
+                 meanwhile: Callable[[int], ControlOutput | None] | None = None) -> tuple[Stop | None, ControlOutput | None]:
+    """Step ``step``: wait for its start, vision, its output (``ahead`` if computed already), send, reply, recorded.
+
+    ``meanwhile(step + 1)`` runs between the motor frame and its reply, while
+    the board answers; what it returns (the next step's output, or None) is
+    returned with the stop, if any. It must not record or send anything.
+    """
     parts.clock.wait_for_step(step)
-    parts.rec.at(step, parts.clock.log_time_ns(step))
-    parts.vision.poll(step, parts.stop)
-    parts.controller.c = parts.selector.c
-    out = parts.controller.step()
     rec = parts.rec
+    rec.at(step, parts.clock.log_time_ns(step))
+    parts.vision.poll(step, parts.stop)
+    out = ahead if ahead is not None else _output(parts)
     if rec.recording:  # no messages built for nobody; records are encoded as they are (amos.capture.encode_message)
         rec.write(NEURONS_TOPIC, NeuronsRecord.of(step, out))
         rec.write(COMMANDS_TOPIC, CommandsRecord.of(step, out))
     try:
-        reading = parts.link.exchange(out.commands)
+        parts.link.send(out.commands)
     except MBoardError as exc:
-        return _link_failed(parts, step, exc)
+        return _link_failed(parts, step, exc), None
+    following = meanwhile(step + 1) if meanwhile is not None else None
+    try:
+        reading = parts.link.receive()
+    except MBoardError as exc:
+        return _link_failed(parts, step, exc), following
     parts.watchdog.ok()
     rec.flush_bytes()
     if rec.recording:
         rec.write(SENSORS_TOPIC, SensorsRecord.of(step, reading))
-    return None
+    return None, following
+
+
+def _output(parts: RunParts) -> ControlOutput:
+    """The controller's next step with the selector's current c."""
+    parts.controller.c = parts.selector.c
+    return parts.controller.step()
 
 
 def _link_failed(parts: RunParts, step: int, exc: MBoardError) -> Stop | None:
@@ -206,14 +238,21 @@ def run_loop(parts: RunParts, tuning: LoopTuning) -> tuple[Stop, int]:
         | {"step": 0},
         parts.clock.log_time_ns(0),
     )
-    step = 0
+    step, ahead = 0, None
     with collector_out_of_loop(tuning) as idle:
+
+        def meanwhile(following: int) -> ControlOutput | None:
+            """While the board answers: the collector's turn, and the next step's output if nothing can change it."""
+            idle(following)
+            if (n_steps is not None and following >= n_steps) or parts.stop.is_set():
+                return None
+            return _output(parts) if parts.vision.keeps_gait(following) else None
+
         while (stop := pending_stop(parts, step, n_steps)) is None:
-            stop = control_step(parts, step)
+            stop, ahead = control_step(parts, step, ahead, meanwhile)
             step += 1
             if stop is not None:
                 break
-            idle(step)
     return stop, step
 
 
