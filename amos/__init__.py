@@ -1,5 +1,11 @@
 """amos: the AMOS II hexapod's production stack (vision, control, MBoard link)."""
 
-from amos.version import version as _version
 
-__version__ = _version()
+def __getattr__(name: str) -> str:
+    # __version__ on first use: importlib.metadata costs every `amos` process (the stack, its
+    # classifier process) some 0.05 s at start-up, and few of them ask.
+    if name == "__version__":
+        from amos.version import version
+
+        return version()
+    raise AttributeError(f"module 'amos' has no attribute {name!r}")

@@ -49,7 +49,7 @@ CHILD_LOGGER = "amos.classifier"
 LOG_CATCH_UP_S = 1.0
 
 # Not "-m amos.runtime.vision_server": this package imports that module already.
-_CHILD = "import sys; from amos.runtime.vision_server import main; sys.exit(main(sys.argv[1], int(sys.argv[2])))"
+_CHILD = "import sys; from amos.runtime.vision_server import run_child; run_child(sys.argv[1], int(sys.argv[2]))"
 
 
 class FrameDropped(VisionError):

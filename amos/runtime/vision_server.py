@@ -23,9 +23,11 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import signal
 import struct
 import sys
+from typing import NoReturn
 
 FRAME_HEADER = struct.Struct("<III")
 #: Largest frame accepted (a 4K BGR picture).
@@ -143,3 +145,13 @@ def main(model_path: str, level: int = logging.INFO) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
         signal.signal(sig, signal.SIG_IGN)
     return serve(model_path, sys.stdin.buffer, sys.stdout.buffer, logged)
+
+
+def run_child(model_path: str, level: int) -> NoReturn:
+    """``main`` as the child process runs it: its streams flushed, it ends with main's code without the
+    interpreter's teardown, which with scikit-learn loaded takes some 0.4 s that the stack waits for
+    when it closes the classifier (a crash still raises, with its traceback on stderr)."""
+    code = main(model_path, level)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
