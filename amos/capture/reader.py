@@ -13,14 +13,18 @@ decoded, so a damaged first chunk costs only that chunk's messages.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import io
 import json
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Iterator, Mapping, NamedTuple
 
+import orjson
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -32,6 +36,9 @@ from amos.capture.errors import CaptureError
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
+# Message record fields before its data: channel id, sequence, log time, publish time.
+_MESSAGE_HEAD = struct.Struct("<HIQQ")
+_IN_CHUNK = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel}
 # Chunk record fields before its records: start, end, uncompressed size, crc.
 _CHUNK_HEAD = struct.Struct("<QQQI")
 _TOP_LEVEL = {Opcode.MESSAGE: Message, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata}
@@ -193,7 +200,43 @@ def _walk(data: bytes) -> _Walk:
 
 
 def _read_chunk(body: bytes) -> list[McapRecord]:
-    return breakup_chunk(Chunk.read(ReadDataStream(io.BytesIO(body))), validate_crc=True)
+    chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+    records = _chunk_records(chunk)
+    return records if records is not None else breakup_chunk(chunk, validate_crc=True)
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord] | None:
+    """The chunk's schemas, channels and messages as mcap's ``breakup_chunk`` gives them, the messages
+    cut out with one struct call each rather than a stream read per field (several times faster);
+    None for whatever breakup_chunk alone should judge: another compression, a CRC mismatch, a
+    record that does not fit."""
+    if chunk.compression == "zstd":
+        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    elif not chunk.compression:
+        data = chunk.data
+    else:
+        return None
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        return None
+    records: list[McapRecord] = []
+    offset, size = 0, len(data)
+    while offset < size:
+        if offset + _RECORD_HEAD.size > size:
+            return None
+        opcode, length = _RECORD_HEAD.unpack_from(data, offset)
+        start = offset + _RECORD_HEAD.size
+        offset = start + length
+        if offset > size:
+            return None
+        if opcode == Opcode.MESSAGE:
+            if length < _MESSAGE_HEAD.size:
+                return None
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, start)
+            records.append(Message(channel_id=channel_id, log_time=log_time, data=data[start + _MESSAGE_HEAD.size:offset],
+                                   publish_time=publish_time, sequence=sequence))
+        elif opcode in _IN_CHUNK:
+            records.append(_IN_CHUNK[opcode].read(ReadDataStream(io.BytesIO(data[start:offset]))))
+    return records
 
 
 def _summary_section(data: bytes) -> list[McapRecord] | None:
@@ -274,10 +317,23 @@ def _decode(walk: _Walk) -> tuple[list[CaptureMessage], dict[int, Schema], dict[
                 walk.problems.append(f"message on unknown or non-JSON channel {record.channel_id}")
                 continue
             try:
-                messages.append(CaptureMessage(channel.topic, record.log_time, json.loads(record.data)))
+                messages.append(CaptureMessage(channel.topic, record.log_time, json_value(record.data)))
             except ValueError as exc:
                 walk.problems.append(f"bad JSON on {channel.topic} at {record.log_time}: {exc}")
     return messages, schemas, channels, metadata
+
+
+@contextlib.contextmanager
+def suspended_gc() -> Iterator[None]:
+    """The cyclic garbage collector off inside (as it was outside): for code that builds many objects
+    and keeps them, which otherwise sets off collections over all of them again and again."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def read_capture(path: str | Path) -> Capture:
@@ -289,9 +345,10 @@ def read_capture(path: str | Path) -> Capture:
         raise CaptureError(f"cannot read capture {path}: {exc}") from exc
     if not data.startswith(MAGIC):
         raise CaptureError(f"{path} is not an MCAP file (bad magic)")
-    walk = _walk(data)
-    _recover(data, walk)
-    messages, schemas, channels, metadata = _decode(walk)
+    with suspended_gc():  # its messages hold no cycles, and a collection per few hundred costs as much as the read
+        walk = _walk(data)
+        _recover(data, walk)
+        messages, schemas, channels, metadata = _decode(walk)
     topics = {
         ch.topic: (schemas[ch.schema_id].name if ch.schema_id in schemas else "",
                    _schema_dict(schemas.get(ch.schema_id)))
@@ -310,6 +367,27 @@ def read_capture(path: str | Path) -> Capture:
         lost_chunks=tuple(walk.lost_chunks),
         cut_span_ns=None if walk.complete else walk.cut_span_ns,
     )
+
+
+#: Every byte to a space but digits (to 0) and minus signs: integers that orjson reads as floats (more
+#: than 64 bits: 20 digits and more unsigned, 19 after a minus sign) show as runs of zeros.
+_DIGIT_RUNS = bytes(ord("0") if ord("0") <= i <= ord("9") else i if i == ord("-") else ord(" ") for i in range(256))
+_BIG_INTS = (b"0" * 20, b"-" + b"0" * 19)
+
+
+def json_value(data: bytes | str) -> Any:
+    """``json.loads(data)``, the same value, several times faster: orjson reads what it reads exactly
+    (strict JSON in UTF-8, integers within 64 bits; a long run of digits anywhere goes to ``json``),
+    ``json`` the rest (NaN and Infinity, which the recorder writes for non-finite numbers; a bigger
+    integer; a lone surrogate) and raises its ValueError (``json.JSONDecodeError``) for no JSON."""
+    raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
+    runs = raw.translate(_DIGIT_RUNS)
+    if not any(big in runs for big in _BIG_INTS):
+        try:
+            return orjson.loads(raw)
+        except orjson.JSONDecodeError:
+            pass
+    return json.loads(data)
 
 
 def _schema_dict(schema: Schema | None) -> dict[str, Any]:

@@ -8,6 +8,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from amos.capture.reader import json_value
+
 
 def read_json_lines(path: Path) -> tuple[list[tuple[int, Any]], list[int]]:
     """(line number from 1, value) of each line that parses, and the numbers of the damaged lines.
@@ -21,7 +23,7 @@ def read_json_lines(path: Path) -> tuple[list[tuple[int, Any]], list[int]]:
         if not line.strip():
             continue
         try:
-            values.append((k, json.loads(line)))
+            values.append((k, json_value(line)))
         except json.JSONDecodeError:
             if k < len(lines):  # followed by a newline: not a line cut off at the end
                 damaged.append(k)

@@ -74,11 +74,8 @@ def plot_gait_diagram(
         ax.text(start + 0.05, 6.55, terrain, fontsize=8, va="center")
     _outline_failed(ax, failed)
     for row, leg in enumerate(_ROWS):
-        swing = ~contact[:, LEG_NAMES.index(leg)]
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], swing.astype(np.int8), [0]))))
-        for a, b in zip(edges[::2], edges[1::2]):
-            colour = GAIT_COLOURS.get(label[a], _NO_CYCLE) if label[a] else _NO_CYCLE
-            ax.broken_barh([(a * period_s, (b - a) * period_s)], (row - 0.4, 0.8), facecolors=colour)
+        for colour, bars in _swing_bars(~contact[:, LEG_NAMES.index(leg)], label, period_s).items():
+            ax.broken_barh(bars, (row - 0.4, 0.8), facecolors=colour)
     for start, stop, text in commanded:
         gait = text.split()[0] if text else ""
         ax.broken_barh([(start, stop - start)], (-1.3, 0.5), facecolors=GAIT_COLOURS.get(gait, "0.6"))
@@ -97,6 +94,17 @@ def plot_gait_diagram(
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def _swing_bars(swing: np.ndarray, label: np.ndarray, period_s: float) -> dict[str, list[tuple[float, float]]]:
+    """One leg's swing bars (start s, length s) by colour, the gait label of the step each starts at:
+    one bar collection per colour draws as a collection per bar would (they do not overlap), faster."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], swing.astype(np.int8), [0]))))
+    bars: dict[str, list[tuple[float, float]]] = {}
+    for a, b in zip(edges[::2], edges[1::2]):
+        colour = GAIT_COLOURS.get(label[a], _NO_CYCLE) if label[a] else _NO_CYCLE
+        bars.setdefault(colour, []).append((a * period_s, (b - a) * period_s))
+    return bars
 
 
 def _outline_failed(ax: Any, failed: Sequence[tuple[float, float, str]]) -> None:
