@@ -8,7 +8,8 @@ from __future__ import annotations
 import logging
 import resource
 import time
-from dataclasses import dataclass, field
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
@@ -28,12 +29,18 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Walked:
-    """What driving the stack against a target left: its summary, and on the emulator the truth rows
-    and the truth file they were read from."""
+    """What driving the stack against a target left: its summary, and on the emulator the truth file
+    and its rows (``truth``), which are read once the emulator has stopped: it stops while the bench
+    reads the stack's capture (its camera server alone takes up to half a second to stop)."""
 
     summary: dict[str, Any]
-    truth: list[dict[str, Any]] = field(default_factory=list)
     truth_file: Path | None = None
+    truth_rows: Future[list[dict[str, Any]]] | None = None
+
+    @property
+    def truth(self) -> list[dict[str, Any]]:
+        """The emulator's truth rows, once it has stopped (TruthError if they cannot be judged); [] without one."""
+        return [] if self.truth_rows is None else self.truth_rows.result()
 
 
 class Target(Protocol):
@@ -91,6 +98,26 @@ def run_stack(scenario: Scenario, args: list[str], clock: str, phases: dict[str,
     return summary
 
 
+def _note_cpu(emulator: Emulator, phases: dict[str, float]) -> None:
+    cpu = emulator.cpu_s()
+    if cpu is not None:
+        phases["emulator_cpu_s"] = cpu
+
+
+def _truth_once_stopped(emulator: Emulator) -> Future[list[dict[str, Any]]]:
+    """The emulator stopped in a thread of its own, then its truth read (``read_truth``)."""
+
+    def stop_and_read() -> list[dict[str, Any]]:
+        emulator.stop()
+        return read_truth(emulator.truth)
+
+    pool = ThreadPoolExecutor(1, thread_name_prefix="emulator-stop")
+    try:
+        return pool.submit(stop_and_read)
+    finally:
+        pool.shutdown(wait=False)
+
+
 @dataclass(frozen=True)
 class EmulatorTarget:
     """The emulator the bench starts on a pty with the scenario's course, faults and camera images; its
@@ -116,13 +143,13 @@ class EmulatorTarget:
             emulator, link_args = self._start(scenario, run_dir, phases)
             until = BodyReached(emulator.truth, stop_at_m) if stop_at_m is not None else None
             summary = run_stack(scenario, args + link_args, scenario.mode, phases, until)
-        finally:
+        except BaseException:
             if emulator is not None:
-                cpu = emulator.cpu_s()
-                if cpu is not None:
-                    phases["emulator_cpu_s"] = cpu
+                _note_cpu(emulator, phases)
                 emulator.stop()
-        return Walked(summary, read_truth(emulator.truth), emulator.truth)
+            raise
+        _note_cpu(emulator, phases)
+        return Walked(summary, emulator.truth, _truth_once_stopped(emulator))
 
     def _start(self, scenario: Scenario, run_dir: Path, phases: dict[str, float]) -> tuple[Emulator, list[str]]:
         """Start the emulator (training the model first if needed); returns it and the stack's port/camera args."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import re
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,6 +147,20 @@ def _write_run(scenario: Scenario, run_dir: Path, walked: Walked, observed: _Obs
     return capture, draw_diagram(scenario, evaluation, run_dir / "gait.png")
 
 
+def _prepare_checks() -> None:
+    """What the checks and reports load on first use, loaded while the stack walks (the bench only
+    waits for it then): matplotlib (half a second), the scene drawing, the code's git commit."""
+    try:
+        import hil.report.scene  # noqa: F401
+        from amos.version import build_info
+        from hil.report.gait_diagram import pyplot
+
+        pyplot()
+        build_info()
+    except Exception:  # the check phase loads them again, and says what fails
+        log.debug("preparing the checks failed", exc_info=True)
+
+
 def run_scenario(
     scenario: Scenario | str | Path,
     target: Target = EMULATOR,
@@ -186,8 +201,11 @@ def run_scenario(
     run_dir = new_run_folder(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", clock, live, live_wait_s, pace)
     with BenchLogs() as logs:
+        preparing = threading.Thread(target=_prepare_checks, name="prepare-checks", daemon=True)
+        preparing.start()
         walked = target.walk(scenario, run_dir, args, phases, stop_at_m=stop_at_m)
         t = time.perf_counter()
+        preparing.join()
         observed = _observe(scenario, target, run_dir, walked)
         evaluation = evaluate(scenario, observed.obs)
         for amend in amendments:

@@ -38,6 +38,16 @@ def cycle_counts(cycles: Sequence[Cycle]) -> str:
     return f"{len(cycles)} cycles" + (f": {counts}" if counts else "")
 
 
+def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend (files, no display), imported on first use: half a second."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def plot_gait_diagram(
     contact: np.ndarray,
     path: str | Path,
@@ -59,11 +69,7 @@ def plot_gait_diagram(
     gait named first in the text; failed: (start s, stop s, text) spans
     outlined in red with the failed checks' names (triage).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     contact = np.asarray(contact, dtype=bool)
     t_end = len(contact) * period_s
     label = cycle_labels(len(contact), cycles)
