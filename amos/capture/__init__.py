@@ -4,90 +4,34 @@ The capture is the project's contract: ``records`` defines each topic's
 message and JSON schema (``TOPICS``), ``Recorder`` writes them, and
 ``read_run`` turns a file (complete, cut off or damaged) into a
 ``RunRecord`` saying what was lost. ``read_capture`` is the lower level
-(raw messages in file order).
-"""
+(raw messages in file order)."""
 
-from amos.capture.errors import CaptureError, CaptureWriteError
-from amos.capture.loghandler import CaptureLogHandler
-from amos.capture.reader import Capture, CaptureMessage, LostChunk, read_capture
-from amos.capture.recorder import METADATA_NAME, Recorder, RecorderStats, encode_message
-from amos.capture.records import (
-    CAMERA_TOPIC,
-    COMPRESSED_IMAGE,
-    LOG_TOPIC,
-    NEURONS_TOPIC,
-    RECORDS,
-    SUMMARY_TOPIC,
-    TOPICS,
-    BytesRecord,
-    ClassificationRecord,
-    CommandsRecord,
-    DecisionRecord,
-    EventRecord,
-    ImageRecord,
-    LinkErrorRecord,
-    LogEntry,
-    LogLevel,
-    NeuronsRecord,
-    Record,
-    SensorsRecord,
-    StopReason,
-    SummaryRecord,
-    Time,
-    TopicSpec,
-)
-from amos.capture.run import (
-    ASSERTIONS_TOPIC,
-    TRUTH_TOPIC,
-    ImageFrame,
-    Losses,
-    RunRecord,
-    Stamped,
-    read_run,
-    run_record,
-)
+import importlib
 
-__all__ = [
-    "ASSERTIONS_TOPIC",
-    "CAMERA_TOPIC",
-    "COMPRESSED_IMAGE",
-    "LOG_TOPIC",
-    "METADATA_NAME",
-    "NEURONS_TOPIC",
-    "RECORDS",
-    "SUMMARY_TOPIC",
-    "TOPICS",
-    "TRUTH_TOPIC",
-    "BytesRecord",
-    "Capture",
-    "CaptureError",
-    "CaptureLogHandler",
-    "CaptureMessage",
-    "CaptureWriteError",
-    "ClassificationRecord",
-    "CommandsRecord",
-    "DecisionRecord",
-    "EventRecord",
-    "ImageFrame",
-    "ImageRecord",
-    "LinkErrorRecord",
-    "LogEntry",
-    "LogLevel",
-    "LostChunk",
-    "Losses",
-    "NeuronsRecord",
-    "Record",
-    "Recorder",
-    "RecorderStats",
-    "RunRecord",
-    "SensorsRecord",
-    "Stamped",
-    "StopReason",
-    "SummaryRecord",
-    "Time",
-    "TopicSpec",
-    "encode_message",
-    "read_capture",
-    "read_run",
-    "run_record",
-]
+#: Where each public name lives; the submodule is imported on first use, so `amos run` can start its
+#: classifier process before the recorder's and the live view's imports (mcap, zstandard, foxglove).
+_HOMES = {
+    "CaptureError": "errors", "CaptureWriteError": "errors",
+    "CaptureLogHandler": "loghandler",
+    "Capture": "reader", "CaptureMessage": "reader", "LostChunk": "reader", "read_capture": "reader",
+    "METADATA_NAME": "recorder", "Recorder": "recorder", "RecorderStats": "recorder", "encode_message": "recorder",
+    "CAMERA_TOPIC": "records", "COMPRESSED_IMAGE": "records", "LOG_TOPIC": "records", "NEURONS_TOPIC": "records",
+    "RECORDS": "records", "SUMMARY_TOPIC": "records", "TOPICS": "records", "BytesRecord": "records",
+    "ClassificationRecord": "records", "CommandsRecord": "records", "DecisionRecord": "records",
+    "EventRecord": "records", "ImageRecord": "records", "LinkErrorRecord": "records", "LogEntry": "records",
+    "LogLevel": "records", "NeuronsRecord": "records", "Record": "records", "SensorsRecord": "records",
+    "StopReason": "records", "SummaryRecord": "records", "Time": "records", "TopicSpec": "records",
+    "ASSERTIONS_TOPIC": "run", "TRUTH_TOPIC": "run", "ImageFrame": "run", "Losses": "run", "RunRecord": "run",
+    "Stamped": "run", "read_run": "run", "run_record": "run",
+}
+
+
+def __getattr__(name: str):
+    if name not in _HOMES:
+        raise AttributeError(f"module 'amos.capture' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"amos.capture.{_HOMES[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+__all__ = sorted(_HOMES)

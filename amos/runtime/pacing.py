@@ -13,10 +13,13 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from typing import TYPE_CHECKING
 
-from amos.capture.live import LiveView
 from amos.runtime.clock import PERIOD_NS, LockstepClock
 from amos.runtime.errors import RunError
+
+if TYPE_CHECKING:  # the live view's imports (foxglove) only where there is one
+    from amos.capture.live import LiveView
 
 log = logging.getLogger(__name__)
 
