@@ -21,6 +21,7 @@ def test_every_public_name_resolves():
     ("amos.vision.groups", ("cv2", "sklearn")),
     ("amos.vision.classification", ("cv2", "sklearn")),
     ("amos.runtime.loop", ("sklearn",)),  # the camera needs OpenCV; classification is in a child process
+    ("amos.vision.classifier", ("sklearn.cluster",)),  # the vocabulary's k-means: training only
 ])
 def test_light_modules_cost_no_opencv_or_sklearn(module: str, heavy: tuple[str, ...]):
     """scikit-learn takes 1.5 s to import: the loop's process never needs it."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
-from sklearn.cluster import MiniBatchKMeans
 from tqdm.auto import tqdm
 
 from amos.vision.errors import VisionError
@@ -99,6 +98,8 @@ class BagOfWords(TransformerMixin, BaseEstimator):
         rng = np.random.default_rng(self.seed)
         if len(stacked) > self.max_descriptors:
             stacked = stacked[rng.choice(len(stacked), self.max_descriptors, replace=False)]
+        from sklearn.cluster import MiniBatchKMeans  # training only: the stack's classifier process goes without (0.1 s)
+
         kmeans = MiniBatchKMeans(
             n_clusters=self.vocabulary_size, batch_size=max(1024, 3 * self.vocabulary_size), n_init=1, random_state=self.seed
         )
