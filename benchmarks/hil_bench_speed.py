@@ -11,7 +11,8 @@ classifier process) and of the emulator — which do not depend on the
 machine's load — and the per-classification latency. With several ``--tree``
 folders (source trees, e.g. from ``git archive``) each repeat runs every
 tree in turn with that tree's code, so a before/after comparison shares the
-machine's load; ``--model`` gives them one terrain model.
+machine's load; ``--model`` gives them one terrain model. A second table gives each
+scenario's and tree's median phases (the fixed costs around the stack's run).
 Real time: realtime-floor.toml with the runner's SCHED_FIFO requests (stack
 loop and emulator) and with normal scheduling for both: median period, p99 and max |period −
 37.2 ms|, classifications per second.
@@ -61,6 +62,31 @@ def _in_tree(tree: Path, name: str, runs: Path, model: Path | None) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+#: The phases of a walk in the order it goes through them (hil.report.result.BenchResult.phases).
+PHASES = ("model_s", "emulator_start_s", "stack_process_s", "check_s")
+
+
+def _phase_table(done: dict[tuple[str, str], list[dict]]) -> None:
+    """Median wall seconds of each phase per scenario and tree: the stack process split into its run
+    (run_stack) and its start and end (interpreter, imports, classifier process, exit); "other" is the
+    walk's wall time outside the phases (run folder, emulator stop, truth read)."""
+    print("\n| scenario | tree | run wall s | model s | emulator start s | stack start+end s | stack run s | "
+          "check s | other s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (name, tree), runs in done.items():
+        def median(f) -> float:
+            return statistics.median(f(r) for r in runs)
+
+        def phase(key: str) -> float:
+            return median(lambda r: r["phases"].get(key, 0.0))
+
+        other = median(lambda r: r["wall_s"] - sum(r["phases"].get(k, 0.0) for k in PHASES))
+        start_end = median(lambda r: r["phases"]["stack_process_s"] - r["phases"]["stack_run_s"])
+        print(f"| {name} | {tree} | {median(lambda r: r['wall_s']):.2f} | {phase('model_s'):.2f} | "
+              f"{phase('emulator_start_s'):.2f} | {start_end:.2f} | {phase('stack_run_s'):.2f} | "
+              f"{phase('check_s'):.2f} | {other:.2f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
@@ -80,10 +106,12 @@ def main() -> None:
         print("\n| scenario | tree | sim s | steps | run wall s | × real time | stack process s | stack run s | "
               "stack CPU s | emulator CPU s | classify ms | passed | load |")
         print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+        done: dict[tuple[str, str], list[dict]] = {}
         for name in filter(None, args.lockstep.split(",")):
             for _ in range(args.repeats):
                 for tree in args.tree or [None]:
                     r = (_in_tree(tree, name, runs, args.model) if tree else lockstep_run(name, runs, args.model))
+                    done.setdefault((name, tree.name if tree else "."), []).append(r)
                     ph = r["phases"]
                     cls = "-" if r["classify_ms"] is None else f"{r['classify_ms']:.2f}"
                     print(f"| {name} | {tree.name if tree else '.'} | {r['sim_s']:g} | {r['steps']} | "
@@ -91,6 +119,8 @@ def main() -> None:
                           f"{ph['stack_run_s']:.2f} | {ph['stack_cpu_s']:.2f} | "
                           f"{ph.get('emulator_cpu_s', float('nan')):.2f} | {cls} | {r['passed']} | "
                           f"{os.getloadavg()[0]:.1f} |", flush=True)
+        if done:
+            _phase_table(done)
         print("\n| scenario | scheduling | period median ms | jitter p99 ms | jitter max ms | overruns | "
               "classifications/s | passed | load |")
         print("|---|---|---|---|---|---|---|---|---|")
