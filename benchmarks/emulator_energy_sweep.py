@@ -3,7 +3,9 @@
 Runs `amos-emulator sweep --group G --json` for each group (the controller's
 commands come from `python -m amos control trace`), writes
 benchmarks/emulator_energy_sweep.json and benchmarks/emulator_energy_sweep.png,
-and times one control period of physics while walking (median of 1000).
+and times one control period of physics while walking (median of 1000). It ends with 1 if loose or
+rough no longer picks the paper's c over the whole sweep (this check left the test suite in issue 22:
+tests/test_emulator_sweep.py keeps it on each ground's closest rivals).
 
     .venv/bin/python benchmarks/emulator_energy_sweep.py
 """
@@ -24,6 +26,8 @@ from emulator.sweep import controller_trace, plot
 
 HERE = Path(__file__).resolve().parent
 GROUPS = ("stiff", "loose", "rough", "vegetated")
+#: The paper's c where the emulator matches it over the whole sweep (RESULTS-emulator-energy.md).
+PAPER_BEST = {"loose": 0.04, "rough": 0.06}
 
 
 def step_time_ms(group: str, c: float = 0.19, steps: int = 1000) -> float:
@@ -55,7 +59,10 @@ def main() -> int:
     for group in GROUPS:
         ms = step_time_ms(group)
         print(f"{group}: one control period of physics, median {ms:.3f} ms ({CONTROL_PERIOD_S * 1e3 / ms:.0f}x real time)")
-    return 0
+    off = {r["group"]: r["best_c"] for r in results if PAPER_BEST.get(r["group"], r["best_c"]) != r["best_c"]}
+    for group, c in off.items():
+        print(f"{group}: best c {c}, not the paper's {PAPER_BEST[group]}")
+    return 1 if off else 0
 
 
 if __name__ == "__main__":

@@ -16,7 +16,8 @@ from typing import Iterator
 import psutil
 import pytest
 
-pytestmark = pytest.mark.hil
+# one worker for the module under --dist loadgroup (pyproject): one lab, not one per worker
+pytestmark = [pytest.mark.hil, pytest.mark.xdist_group(__name__)]
 
 DASK = Path(sys.executable).with_name("dask")
 WAIT_S = 240

@@ -106,10 +106,18 @@ def test_each_ground_ranks_the_papers_three_gaits_as_the_paper(group):
     assert tuple(ranked) == PAPER_ORDER[group], energy
 
 
-@pytest.mark.timeout(1800)  # 19 points of 28 simulated seconds: 2-3 min on an idle 2-core box
-@pytest.mark.parametrize("group, best", [("loose", 0.04), ("rough", 0.06)])
-def test_loose_and_rough_pick_the_papers_c_over_the_whole_sweep(group, best):
-    result = sweep(group, parse_c_range("0.02:0.20:0.01"), seconds=24.0)
+#: Each ground's closest rivals to the paper's c over the whole sweep (0.02:0.20:0.01, 24 s points;
+#: benchmarks/emulator_energy_sweep.json): its two neighbours and the bottom of the second valley.
+RIVALS = {"loose": (0.04, [0.03, 0.04, 0.05, 0.16]), "rough": (0.06, [0.05, 0.06, 0.07, 0.16])}
+
+
+@pytest.mark.parametrize("group", sorted(RIVALS))
+def test_loose_and_rough_pick_the_papers_c_over_its_closest_rivals(group):
+    """The whole 19-point sweep that finds these rivals is a benchmark (benchmarks/emulator_energy_sweep.py,
+    which says whether loose and rough still pick the paper's c); here the same sweep code on the four
+    points that decide it."""
+    best, points = RIVALS[group]
+    result = sweep(group, points, seconds=24.0)
     assert result["best_c"] == best, result["points"]
 
 

@@ -22,7 +22,8 @@ from hil.offline.summary import gait_text
 from hil.offline.triage import report_pictures, triage
 from hil.offline.triage_text import text_report
 
-pytestmark = pytest.mark.hil
+# one worker for the module under --dist loadgroup (pyproject): its walk is made once, not once per worker
+pytestmark = [pytest.mark.hil, pytest.mark.xdist_group(__name__)]
 
 #: Gravel then floor with the camera (fig12b's gravel): the stack walks tetrapod on the gravel (most of its
 #: cycles; a shorter one is mostly start-up and switch), then switches to the tripod.
