@@ -23,6 +23,11 @@ def _check(result) -> None:
 
 #: The courses whose emulator walk test_hil_rehearsal compares with the rig's: one walk for both.
 SHARED = ("fig12a", "fig12b")
+#: Courses whose demanded saving (``adaptive_saving_min``: three fixed-gait walks of the whole course beside
+#: the adaptive one) is a benchmark, not a suite test (issue 22): ``amos-hil run hil/scenarios/mixed.toml``
+#: or ``amos-hil compare`` (benchmarks/RESULTS-emulator-energy.md). The suite judges their adaptive walk's
+#: every other check; fig12a and fig12b keep the saving check, the same code.
+SAVING_IN_BENCHMARKS = ("mixed",)
 
 
 @pytest.mark.usefixtures("bench_model")  # made once, not by two pytest-xdist workers at a time
@@ -31,7 +36,12 @@ SHARED = ("fig12a", "fig12b")
                                   for n in ("fig12a", "fig12b", "mixed", "misclassification")])
 def test_course(hil_run, hil_port, course_walk, name: str) -> None:
     # On the emulator the session's walk of the course (conftest course_walk); on a robot its own.
-    result = course_walk(name) if hil_port is None and name in SHARED else hil_run(SCENARIOS / f"{name}.toml")
+    if hil_port is None and name in SHARED:
+        result = course_walk(name)
+    elif hil_port is None and name in SAVING_IN_BENCHMARKS:
+        result = hil_run(SCENARIOS / f"{name}.toml", amendments=())
+    else:
+        result = hil_run(SCENARIOS / f"{name}.toml")
     _check(result)
     if name == "misclassification":  # not vacuous: the stack did classify the patch, and held the gait
         from amos.capture import read_capture

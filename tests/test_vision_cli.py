@@ -11,6 +11,9 @@ import skimage.data
 
 from amos.cli import main
 
+# one worker for the module under --dist loadgroup (pyproject): its folder and model are made once
+pytestmark = pytest.mark.xdist_group(__name__)
+
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
@@ -23,6 +26,32 @@ def folder(tmp_path_factory):
                 cv2.imwrite(str(root / name / f"{n * 10 + m}.png"), image[y : y + 96, x : x + 96])
     (root / "grass" / "broken.png").write_bytes(b"\x89PNG truncated")
     return root
+
+
+@pytest.fixture(scope="module")
+def small_model(folder, tmp_path_factory):
+    """(model, its --json report): `vision train --train-per-class 10 --vocabulary-size 12` on ``folder``,
+    trained once for the tests that only read it."""
+    import contextlib
+    import io
+
+    model = tmp_path_factory.mktemp("small-model") / "m.npz"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10",
+                     "--vocabulary-size", "12", "--json"]) == 0
+    return model, json.loads(out.getvalue())
+
+
+def _few(folder, to, per_class: int = 3):
+    """A copy of ``per_class`` readable images of each of ``folder``'s classes (a quick folder to score)."""
+    import shutil
+
+    for cls in sorted(p for p in folder.iterdir() if p.is_dir()):
+        (to / cls.name).mkdir(parents=True)
+        for image in sorted(f for f in cls.glob("*.png") if f.name != "broken.png")[:per_class]:
+            shutil.copy(image, to / cls.name / image.name)
+    return to
 
 
 def test_train_classify_evaluate(folder, tmp_path, capsys):
@@ -47,13 +76,12 @@ def test_train_classify_evaluate(folder, tmp_path, capsys):
     assert result["accuracy"] >= 0.8
 
 
-def test_evaluate_scores_a_new_folder_whole_and_says_so(folder, tmp_path, capsys, caplog):
+def test_evaluate_scores_a_new_folder_whole_and_says_so(folder, small_model, tmp_path, capsys, caplog):
     """A folder the model never saw, whose file names happen to match its held-out block, is scored whole."""
     import shutil
 
-    model = tmp_path / "m.npz"
-    assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10", "--vocabulary-size", "12", "--json"]) == 0
-    n_test = json.loads(capsys.readouterr().out)["n_test"]
+    model, report = small_model
+    n_test = report["n_test"]
     new = tmp_path / "new"
     for name in ("grass", "gravel"):  # same names as the training folder's files; brick absent
         shutil.copytree(folder / name, new / name)
@@ -70,6 +98,7 @@ def test_evaluate_scores_a_new_folder_whole_and_says_so(folder, tmp_path, capsys
     assert main(["vision", "evaluate", str(model), str(folder), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["scope"] == "all" and "includes its training images" in caplog.text
     # a model trained on every image has no held-out block to score
+    model = tmp_path / "all.npz"
     assert main(["vision", "train", str(folder), "--all", "--folds", "0", "--out", str(model), "--train-per-class", "5",
                  "--vocabulary-size", "12"]) == 0
     capsys.readouterr()
@@ -78,15 +107,14 @@ def test_evaluate_scores_a_new_folder_whole_and_says_so(folder, tmp_path, capsys
     assert err.count("\n") == 1 and "no held-out block" in err
 
 
-def test_evaluate_plot_draws_the_confusion_matrix(folder, tmp_path, capsys):
+def test_evaluate_plot_draws_the_confusion_matrix(folder, small_model, tmp_path, capsys):
     from PIL import Image
 
     from amos.vision.classifier import load_model
     from amos.vision.confusion_plot import confusion_table
     from amos.vision.training import evaluate_folder
 
-    model = tmp_path / "m.npz"
-    assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10", "--vocabulary-size", "12"]) == 0
+    model, _ = small_model
     png = tmp_path / "confusion.png"
     assert main(["vision", "evaluate", str(model), str(folder), "--held-out", "--plot", str(png)]) == 0
     assert f"confusion matrix: {png}" in capsys.readouterr().out
@@ -122,7 +150,7 @@ def test_train_with_pyramid_and_dense_sift(folder, tmp_path, capsys):
     assert "pyramid_levels" in capsys.readouterr().err
 
 
-def test_evaluate_json_into_a_closed_pipe_ends_quietly(folder, tmp_path):
+def test_evaluate_json_into_a_closed_pipe_ends_quietly(folder, small_model, tmp_path):
     """`amos vision evaluate --json | head`: the reader may go before the line is written; no traceback."""
     import os
     import subprocess
@@ -131,14 +159,13 @@ def test_evaluate_json_into_a_closed_pipe_ends_quietly(folder, tmp_path):
 
     from amos.exit_codes import EXIT_BROKEN_PIPE
 
-    model = tmp_path / "m.npz"
-    assert main(["vision", "train", str(folder), "--out", str(model), "--train-per-class", "10",
-                 "--vocabulary-size", "12"]) == 0
+    model, _ = small_model
+    few = _few(folder, tmp_path / "few")  # what is scored does not matter, only where the line goes
     read, write = os.pipe()
     os.close(read)
     root = Path(__file__).resolve().parents[1]
     try:
-        proc = subprocess.run([sys.executable, "-m", "amos", "vision", "evaluate", str(model), str(folder), "--json"],
+        proc = subprocess.run([sys.executable, "-m", "amos", "vision", "evaluate", str(model), str(few), "--json"],
                               stdout=write, stderr=subprocess.PIPE, text=True, timeout=300, cwd=root,
                               env={**os.environ, "PYTHONPATH": str(root)})
     finally:
@@ -152,8 +179,9 @@ def test_no_progress_bars_into_a_stderr_that_is_not_a_terminal(folder, tmp_path)
     import sys
 
     model = tmp_path / "m.npz"
+    few = _few(folder, tmp_path / "few", per_class=10)  # a bar's worth of frames: what is scored does not matter
     for argv in (["train", str(folder), "--out", str(model), "--train-per-class", "5", "--vocabulary-size", "12"],
-                 ["evaluate", str(model), str(folder)]):
+                 ["evaluate", str(model), str(few)]):
         done = subprocess.run([sys.executable, "-m", "amos", "vision", *argv], capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
         assert "\r" not in done.stderr and "img/s" not in done.stderr and "it/s" not in done.stderr, done.stderr
