@@ -150,13 +150,11 @@ def course_walk(bench_model: Path | None, tmp_path_factory: pytest.TempPathFacto
     return walk
 
 
-@pytest.fixture(scope="session")
-def trained(terrain_dir: Path):
-    """A small SURF model trained on real images, and held-out images it classifies confidently.
+def _train_small(terrain_dir: Path, model_file: Path, sure_file: Path) -> None:
+    """Train the small SURF model into ``model_file``; held-out images it (as loaded) classifies confidently
+    into ``sure_file``."""
+    import json
 
-    Here, not in a test module: a session fixture imported into several modules is built once per
-    module that imports it; from conftest it is built once per pytest-xdist worker.
-    """
     import cv2
 
     from amos import vision
@@ -166,12 +164,38 @@ def trained(terrain_dir: Path):
         files = sorted((terrain_dir / name).glob("*.jpg"))
         paths += files[:12]
         labels += [name] * 12
-    model = vision.TerrainClassifier(features="surf", vocabulary_size=20).fit(paths, labels)
-    sure: dict[str, list[Path]] = {}
+    vision.TerrainClassifier(features="surf", vocabulary_size=20).fit(paths, labels).save(model_file)
+    model = vision.load_model(model_file)
+    sure: dict[str, list[str]] = {}
     for name in ("gravel", "grass"):
         for path in sorted((terrain_dir / name).glob("*.jpg"))[100:160]:
             result = model.classify(cv2.imread(str(path)))
             if result.terrain == name and result.confidence >= 0.6:
-                sure.setdefault(name, []).append(path)
+                sure.setdefault(name, []).append(str(path))
+    sure_file.write_text(json.dumps(sure), encoding="utf-8")
+
+
+@pytest.fixture(scope="session")
+def trained(terrain_dir: Path, tmp_path_factory: pytest.TempPathFactory):
+    """A small SURF model trained on real images, and held-out images it classifies confidently.
+
+    Here, not in a test module: a session fixture imported into several modules is built once per
+    module that imports it. Trained once per run: under pytest-xdist the first worker to ask trains
+    it into the run's temporary folder (the workers' folders' parent, a lock between them) and every
+    worker loads that file.
+    """
+    import json
+
+    from filelock import FileLock
+
+    from amos import vision
+
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    model_file, sure_file = shared / "trained-model.npz", shared / "trained-sure.json"
+    with FileLock(shared / "trained.lock"):
+        if not sure_file.is_file():
+            _train_small(terrain_dir, model_file, sure_file)
+    sure = {name: [Path(p) for p in paths] for name, paths in json.loads(sure_file.read_text(encoding="utf-8")).items()}
     assert len(sure.get("gravel", [])) >= 8 and len(sure.get("grass", [])) >= 2
-    return model, sure
+    return vision.load_model(model_file), sure
