@@ -337,7 +337,7 @@ class Robot:
         self._torque = torque
         cp.cpSpaceStep(self._cp_space, dt)
         current = IDLE_CURRENT_A + servos.total_current_A(torque)
-        self._current = min(current, MAX_CURRENT_A)
+        self._current = MAX_CURRENT_A if MAX_CURRENT_A < current else current  # min(), as the builtin decides
         self._energy += self._current * SUPPLY_V * dt
 
     def _make_state(self, force: np.ndarray, on_ground: np.ndarray) -> BodyState:

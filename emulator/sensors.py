@@ -126,7 +126,9 @@ class SensorEncoder:
         raw = self._base.copy()
         force = np.asarray(reading.foot_force_N, dtype=np.float64).tolist()
         for (index, offset, span), f_n in zip(self._foot_scaling, force, strict=True):
-            raw[index] = offset + span * min(max(f_n / FOOT_FULL_SCALE_N, 0.0), 1.0)
+            f = f_n / FOOT_FULL_SCALE_N
+            f = 0.0 if 0.0 > f else f  # max(f, 0.0) and then min(f, 1.0), as the builtins decide (NaN stays)
+            raw[index] = offset + span * (1.0 if 1.0 < f else f)
         raw[INCLINE_Y_CHANNEL - 1] = 128 + INCLINE_BYTES_PER_DEG * float(reading.pitch_deg)
         raw[INCLINE_X_CHANNEL - 1] = 128.0
         raw[CURRENT_CHANNEL - 1] = float(current_to_byte(reading.current_A))

@@ -165,7 +165,8 @@ class Ground:
             else:
                 heights.append(-math.inf)
             u = int(x / CELL_M - first)
-            models.append(cells[min(max(u, 0), last)])
+            u = u if u > 0 else 0
+            models.append(cells[u if u < last else last])
         return heights, models
 
     def profile(self, x_min: float, x_max: float) -> list[tuple[float, float]]:
