@@ -170,8 +170,12 @@ def pending_stop(parts: RunParts, step: int, n_steps: int | None) -> Stop | None
     return None
 
 
-def control_step(parts: RunParts, step: int, ahead: ControlOutput | None = None,
-                 meanwhile: Callable[[int], ControlOutput | None] | None = None) -> tuple[Stop | None, ControlOutput | None]:
+def control_step(
+    parts: RunParts,
+    step: int,
+    ahead: ControlOutput | None = None,
+    meanwhile: Callable[[int], ControlOutput | None] | None = None,
+) -> tuple[Stop | None, ControlOutput | None]:
     """Step ``step``: wait for its start, vision, its output (``ahead`` if computed already), send, reply, recorded.
 
     ``meanwhile(step + 1)`` runs between the motor frame and its reply, while
