@@ -58,23 +58,11 @@ def real_data(folder: Path) -> Path:
     pytest.skip(f"{_DATA_SKIP}{where} is absent")
 
 
-def _weight(item: pytest.Item) -> int:
-    """0 for a bench test (``hil``: processes and walks), 1 for one on the real images, 2 for the rest."""
-    return 0 if item.get_closest_marker("hil") else 1 if item.get_closest_marker("realdata") else 2
-
-
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark ``realdata`` every test that reaches a data fixture (``-m 'not realdata'`` leaves them out);
-    then run the modules of heavy tests first, each module kept whole and in its order: pytest-xdist hands
-    its groups out largest first, then the single tests in this order, so the many quick tests come last
-    and fill both workers to the end instead of one long test running alone at the end."""
+    """Mark ``realdata`` every test that reaches a data fixture (``-m 'not realdata'`` leaves them out)."""
     for item in items:
         if DATA_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.realdata)
-    weight: dict[object, int] = {}
-    for item in items:
-        weight[item.module] = min(weight.get(item.module, 2), _weight(item))
-    items.sort(key=lambda item: weight[item.module])  # stable: each module's order is kept
 
 
 def _skip_reason(report: pytest.TestReport) -> str:
