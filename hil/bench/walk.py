@@ -12,8 +12,10 @@ need more walks come in as amendments (hil.campaign.session).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
+import os
 import re
 import threading
 import time
@@ -147,9 +149,17 @@ def _write_run(scenario: Scenario, run_dir: Path, walked: Walked, observed: _Obs
     return capture, draw_diagram(scenario, evaluation, run_dir / "gait.png")
 
 
+#: How much nicer than the bench the thread is that loads the checks' modules meanwhile.
+PREPARE_NICE = 10
+
+
 def _prepare_checks() -> None:
     """What the checks and reports load on first use, loaded while the stack walks (the bench only
-    waits for it then): matplotlib (half a second), the scene drawing, the code's git commit."""
+    waits for it then): matplotlib (half a second), the scene drawing, the code's git commit. At a
+    lower priority: on two cores the stack and its classifier process starting up come first."""
+    with contextlib.suppress(OSError, AttributeError):  # a thread's own priority: Linux
+        me = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, me, min(os.getpriority(os.PRIO_PROCESS, me) + PREPARE_NICE, 19))
     try:
         import hil.report.scene  # noqa: F401
         from amos.version import build_info
