@@ -111,10 +111,10 @@ def main() -> None:
             for _ in range(args.repeats):
                 for tree in args.tree or [None]:
                     r = (_in_tree(tree, name, runs, args.model) if tree else lockstep_run(name, runs, args.model))
-                    done.setdefault((name, tree.name if tree else "."), []).append(r)
+                    done.setdefault((name, tree.resolve().name if tree else "."), []).append(r)
                     ph = r["phases"]
                     cls = "-" if r["classify_ms"] is None else f"{r['classify_ms']:.2f}"
-                    print(f"| {name} | {tree.name if tree else '.'} | {r['sim_s']:g} | {r['steps']} | "
+                    print(f"| {name} | {tree.resolve().name if tree else '.'} | {r['sim_s']:g} | {r['steps']} | "
                           f"{r['wall_s']:.2f} | {r['sim_s'] / r['wall_s']:.1f} | {ph['stack_process_s']:.2f} | "
                           f"{ph['stack_run_s']:.2f} | {ph['stack_cpu_s']:.2f} | "
                           f"{ph.get('emulator_cpu_s', float('nan')):.2f} | {cls} | {r['passed']} | "
