@@ -12,16 +12,13 @@ need more walks come in as amendments (hil.campaign.session).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import logging
-import os
 import re
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Sequence
 
 from amos.capture import Capture, read_capture
 from hil.bench.capture import merge_capture
@@ -149,46 +146,6 @@ def _write_run(scenario: Scenario, run_dir: Path, walked: Walked, observed: _Obs
     return capture, draw_diagram(scenario, evaluation, run_dir / "gait.png")
 
 
-#: How much nicer than the bench the thread is that loads the checks' modules meanwhile.
-PREPARE_NICE = 10
-#: Seconds between that thread's looks for the stack's capture.
-PREPARE_POLL_S = 0.1
-
-
-def _prepare_checks(record: Path, walked: threading.Event) -> None:
-    """What the checks and reports load on first use, loaded while the stack walks (the bench only
-    waits for it then): matplotlib (half a second), the scene drawing, the code's git commit. Once
-    the stack's capture ``record`` is there (or the walk has ended): the stack has started, its
-    classifier process has loaded the model, and the loop leaves a core idle; before that, on two
-    cores, this work would slow the stack's start by as much. At a lower priority all the same."""
-    while not record.exists() and not walked.wait(PREPARE_POLL_S):
-        pass
-    with contextlib.suppress(OSError, AttributeError):  # a thread's own priority: Linux
-        me = threading.get_native_id()
-        os.setpriority(os.PRIO_PROCESS, me, min(os.getpriority(os.PRIO_PROCESS, me) + PREPARE_NICE, 19))
-    try:
-        import hil.report.scene  # noqa: F401
-        from amos.version import build_info
-        from hil.report.gait_diagram import pyplot
-
-        pyplot()
-        build_info()
-    except Exception:  # the check phase loads them again, and says what fails
-        log.debug("preparing the checks failed", exc_info=True)
-
-
-@contextlib.contextmanager
-def _preparing_checks(record: Path) -> Iterator[threading.Thread]:
-    """The thread that runs ``_prepare_checks`` while the walk inside goes on (join it before the checks)."""
-    ended = threading.Event()
-    thread = threading.Thread(target=_prepare_checks, args=(record, ended), name="prepare-checks", daemon=True)
-    thread.start()
-    try:
-        yield thread
-    finally:
-        ended.set()
-
-
 def run_scenario(
     scenario: Scenario | str | Path,
     target: Target = EMULATOR,
@@ -229,10 +186,8 @@ def run_scenario(
     run_dir = new_run_folder(Path(runs_dir), scenario.name)
     args = stack_args(scenario, run_dir / "stack.mcap", clock, live, live_wait_s, pace)
     with BenchLogs() as logs:
-        with _preparing_checks(run_dir / "stack.mcap") as preparing:
-            walked = target.walk(scenario, run_dir, args, phases, stop_at_m=stop_at_m)
+        walked = target.walk(scenario, run_dir, args, phases, stop_at_m=stop_at_m)
         t = time.perf_counter()
-        preparing.join()
         observed = _observe(scenario, target, run_dir, walked)
         evaluation = evaluate(scenario, observed.obs)
         for amend in amendments:
