@@ -46,6 +46,8 @@ JPEG_QUALITY = 90
 _CACHE_SIZE = 64
 #: JPEGs kept by picture_key (a few blur lengths of the last images).
 _JPEG_CACHE_SIZE = 32
+#: Seconds between the camera server's looks at its stop flag (the emulator's stop waits for one).
+STOP_POLL_S = 0.05
 
 
 class CameraError(EmulatorError):
@@ -225,7 +227,8 @@ class CameraServer:
             raise CameraError(f"cannot serve the camera on 127.0.0.1:{port}: {exc}") from None
         self._httpd.daemon_threads = True
         self.port = self._httpd.server_address[1]
-        self._thread = threading.Thread(target=self._httpd.serve_forever, name="camera", daemon=True)
+        self._thread = threading.Thread(target=self._httpd.serve_forever, args=(STOP_POLL_S,), name="camera",
+                                        daemon=True)
         self._thread.start()
 
     @property
