@@ -83,7 +83,7 @@ import numpy as np
 from amos.control import CTR_DELAY_STEPS, LEG_NAMES
 from hil.check.numbers import rounded
 from hil.errors import HilError
-from hil.gaits import GAITS, UNKNOWN
+from hil.gaits import UNKNOWN
 
 #: The leg with delay 0: its lift-offs start the cycles.
 REFERENCE_LEG = "R2"

@@ -25,7 +25,6 @@ import numpy as np
 
 from amos.capture import (
     ASSERTIONS_TOPIC,
-    CAMERA_TOPIC,
     TOPICS,
     TRUTH_TOPIC,
     Capture,
