@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from amos.control import Controller, stance_mask
 from hil.report.gait_diagram import plot_gait_diagram
+from hil.gaits import GAITS
 from hil.check.analysis import (
-    GAITS,
     LEG_NAMES,
     UNKNOWN,
     AnalysisError,

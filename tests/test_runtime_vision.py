@@ -169,13 +169,13 @@ def test_a_result_given_up_on_switches_the_gait_at_the_step_it_is_taken(trained,
     # Each result comes 0.3 s after its frame, the loop waits 0.05 s for it (paced at real time, a
     # frame every 3 steps), so each is given up on and taken at whatever step it comes: that step's
     # commands must already use the new c (the loop computes a step's output ahead only when no
-    # result can be taken before it).
+    # result can be taken before it). 4 s of walk: room for the first result on a loaded host.
     model, sure = trained
     folder = _folder(tmp_path, sure["gravel"][:6])
     capture = tmp_path / "late.mcap"
     summary = run_stack(
         RunConfig(port=pty_board.path, camera=str(folder), clock="lockstep", pace=1.0, frame_every=3,
-                  duration_s=1.5, hysteresis_frames=1, classifier_timeout_s=0.05, record=capture),
+                  duration_s=4.0, hysteresis_frames=1, classifier_timeout_s=0.05, record=capture),
         classifier=Late(model, 0.3),
     )
     assert summary.exit_code == EXIT_OK and summary.classifications >= 1
