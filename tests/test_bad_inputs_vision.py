@@ -68,22 +68,38 @@ class Outcome:
     max_rss_bytes: int
 
 
+#: `LAUNCH FD ARGV...` starts ARGV and writes "exit-code peak-RSS-KiB" to FD. A process's peak RSS counts
+#: the image it was forked from, so `amos` is started from this small interpreter, not from the test's
+#: process (a pytest-xdist worker grown to 700 MB made a refused image look like 700 MB).
+_LAUNCH = (
+    "import os, subprocess, sys\n"
+    "p = subprocess.Popen(sys.argv[2:])\n"
+    "_, status, usage = os.wait4(p.pid, 0)\n"
+    "p.returncode = os.waitstatus_to_exitcode(status)\n"
+    "os.write(int(sys.argv[1]), f'{p.returncode} {usage.ru_maxrss}'.encode())\n"
+)
+
+
 def run_amos(argv) -> Outcome:
-    """`python -m amos ARGV` in a subprocess; its own peak RSS from wait4."""
+    """`python -m amos ARGV` in a subprocess; its own peak RSS from wait4 (in a small launcher)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONWARNINGS="default")
     with open(os.devnull, "rb") as stdin:
         out_r, out_w = os.pipe()
         err_r, err_w = os.pipe()
-        process = subprocess.Popen([sys.executable, "-m", "amos", *argv], stdin=stdin, stdout=out_w, stderr=err_w, env=env, cwd=ROOT)
+        res_r, res_w = os.pipe()
+        launcher = subprocess.Popen([sys.executable, "-c", _LAUNCH, str(res_w), sys.executable, "-m", "amos", *argv],
+                                    stdin=stdin, stdout=out_w, stderr=err_w, env=env, cwd=ROOT, pass_fds=(res_w,))
         os.close(out_w)
         os.close(err_w)
-        with ThreadPoolExecutor(2) as pool:
+        os.close(res_w)
+        with ThreadPoolExecutor(3) as pool:
             out = pool.submit(_drain, out_r)
             err = pool.submit(_drain, err_r)
-            _, status, usage = os.wait4(process.pid, 0)
-            stdout, stderr = out.result(), err.result()
-    process.returncode = os.waitstatus_to_exitcode(status)
-    return Outcome(process.returncode, stdout, stderr, usage.ru_maxrss * 1024)
+            res = pool.submit(_drain, res_r)
+            launcher.wait()
+            stdout, stderr, result = out.result(), err.result(), res.result()
+    code, max_rss_kib = map(int, result.split())
+    return Outcome(code, stdout, stderr, max_rss_kib * 1024)
 
 
 @pytest.fixture(scope="module")
