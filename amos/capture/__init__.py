@@ -6,7 +6,7 @@ message and JSON schema (``TOPICS``), ``Recorder`` writes them, and
 ``RunRecord`` saying what was lost. ``read_capture`` is the lower level
 (raw messages in file order)."""
 
-import importlib
+from amos.lazy import lazy_exports
 
 #: Where each public name lives; the submodule is imported on first use, so `amos run` can start its
 #: classifier process before the recorder's and the live view's imports (mcap, zstandard, foxglove).
@@ -26,12 +26,7 @@ _HOMES = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _HOMES:
-        raise AttributeError(f"module 'amos.capture' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"amos.capture.{_HOMES[name]}"), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _HOMES)
 
 
 __all__ = sorted(_HOMES)

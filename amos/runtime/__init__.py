@@ -1,6 +1,6 @@
 """The online stack's runtime: control loop, clock, vision worker, safety, `amos run`."""
 
-import importlib
+from amos.lazy import lazy_exports
 
 #: Where each public name lives; the submodule is imported on first use, so `amos run` can start
 #: its classifier process (amos.runtime.classifier_process) before the loop's imports.
@@ -14,12 +14,7 @@ _HOMES = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _HOMES:
-        raise AttributeError(f"module 'amos.runtime' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"amos.runtime.{_HOMES[name]}"), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _HOMES)
 
 
 __all__ = sorted(_HOMES)

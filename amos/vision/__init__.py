@@ -4,7 +4,7 @@ Features (SIFT via OpenCV, SURF, hue histogram) → bag of visual words →
 kernel SVM with per-class probabilities, as one scikit-learn estimator.
 """
 
-import importlib
+from amos.lazy import lazy_exports
 
 #: Where each public name lives; the submodule is imported on first use, so
 #: `amos.vision.groups` (the terrain → group table) costs no OpenCV or
@@ -21,12 +21,7 @@ _HOMES = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _HOMES:
-        raise AttributeError(f"module 'amos.vision' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"amos.vision.{_HOMES[name]}"), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _HOMES)
 
 
 __all__ = sorted(_HOMES)
