@@ -139,7 +139,9 @@ def test_a_walk_stopped_at_a_reach_is_the_longer_walk_up_to_there(tmp_path: Path
     from hil.bench.walk import run_scenario
     from hil.campaign.session import amendments_for
 
-    scenario = parse_scenario({"name": "reach", "duration_s": 12.0, "mode": "lockstep", "camera": {"images": "none"},
+    # 40 s: the walk must still be going when the bench sees the body past 0.4 m (a look every 0.1 s of
+    # wall time; a 12 s walk at 13x real time could end before the look on a loaded host)
+    scenario = parse_scenario({"name": "reach", "duration_s": 40.0, "mode": "lockstep", "camera": {"images": "none"},
                                "segment": [{"terrain": "floor", "length_m": 10.0}],
                                "expect": {"adaptive_saving_min": 0.05}})
     full = run_scenario(scenario, runs_dir=tmp_path / "full")
