@@ -32,7 +32,7 @@ import sys
 import time
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -263,7 +263,7 @@ class SavingCheck:
     ``compare_on``; None on the rig, where the check cannot run)."""
 
     on: EmulatorTarget | None
-    _walks: FixedWalks | None = None
+    _walks: FixedWalks | None = field(default=None, init=False, repr=False)  # begun by ``begin``
 
     def begin(self, scenario: Scenario, run_dir: Path) -> None:
         if self.on is not None:
